@@ -1,0 +1,23 @@
+"""vbi-study: vehicle–bridge interaction of railway bridges (Lou & Zeng 2007) and parametric studies.
+
+The physics core (this package's top level) is pure numpy/scipy (plus a numba-compiled step
+kernel): model descriptions are frozen dataclasses and :func:`simulate` returns a
+:class:`Response`.  The study pipeline lives in :mod:`vbi_study.pipeline`.
+"""
+
+from .bridge import Bridge
+from .irregularity import CosineDip, SampledProfile, Smooth
+from .presets import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, LOU_ZENG_2007_SECTION4_BRIDGE,
+                      LOU_ZENG_2007_SECTION4_CAR, LOU_ZENG_2007_SPEED)
+from .response import METRICS, Response
+from .simulation import ResolutionWarning, SolverSettings, simulate
+from .vehicles import FreightCar, MovingForces, Train
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Bridge", "CosineDip", "SampledProfile", "Smooth", "FreightCar", "MovingForces", "Train",
+    "SolverSettings", "simulate", "Response", "METRICS", "ResolutionWarning",
+    "LOU_ZENG_2007_BRIDGE", "LOU_ZENG_2007_CAR", "LOU_ZENG_2007_SECTION4_BRIDGE",
+    "LOU_ZENG_2007_SECTION4_CAR", "LOU_ZENG_2007_SPEED", "__version__",
+]

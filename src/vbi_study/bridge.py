@@ -1,0 +1,109 @@
+"""The bridge: a simply supported uniform Bernoulli–Euler beam described by sine modes.
+
+Sign convention (as in Lou & Zeng 2007): deflection ``y`` is downward positive and measured
+from static equilibrium; ``x`` runs from the left support (where the vehicle enters) to the
+right support.  Mode shapes are ``phi_j(x) = sin(j pi x / L)`` for ``0 <= x <= L`` and zero
+off the span, so an axle off the span loads nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import finite, non_negative, positive
+
+
+@dataclass(frozen=True)
+class Bridge:
+    """Simply supported uniform beam.
+
+    Parameters
+    ----------
+    span : float
+        Span length ``L`` [m].
+    E : float
+        Young's modulus ``E_b`` [Pa].
+    I : float
+        Second moment of area ``I_b`` [m^4].
+    mass : float
+        Mass per unit length ``m_b`` [kg/m].
+    damping_ratio : float
+        Rayleigh damping ratio ``zeta`` [-], applied to the first two circular frequencies of the
+        beam (Eq. 51), whatever the number of modes used.  Default 0.
+    damping_constant : float
+        Material (Kelvin–Voigt) damping constant ``a_b`` [s] of Eq. (45)–(48); adds
+        ``a_b (L/2) E I (j pi/L)^4`` to the modal damping of mode ``j``.  Default 0.
+    """
+
+    span: float
+    E: float
+    I: float  # noqa: E741 - the engineering symbol
+    mass: float
+    damping_ratio: float = 0.0
+    damping_constant: float = 0.0
+
+    def __post_init__(self):
+        positive("bridge.span", self.span)
+        positive("bridge.E", self.E)
+        positive("bridge.I", self.I)
+        positive("bridge.mass", self.mass)
+        non_negative("bridge.damping_ratio", self.damping_ratio)
+        non_negative("bridge.damping_constant", self.damping_constant)
+
+    @property
+    def EI(self) -> float:
+        """Flexural rigidity [N m^2]."""
+        return self.E * self.I
+
+    def wavenumbers(self, modes: int) -> np.ndarray:
+        """``j pi / L`` for ``j = 1..modes`` [1/m]."""
+        return np.arange(1, modes + 1) * np.pi / self.span
+
+    def circular_frequencies(self, modes: int) -> np.ndarray:
+        """``omega_j = (j pi / L)^2 sqrt(EI / m_b)`` [rad/s] for ``j = 1..modes``."""
+        return self.wavenumbers(modes) ** 2 * np.sqrt(self.EI / self.mass)
+
+    def natural_frequencies(self, modes: int) -> np.ndarray:
+        """``f_j = omega_j / 2 pi`` [Hz]."""
+        return self.circular_frequencies(modes) / (2.0 * np.pi)
+
+    def rayleigh_coefficients(self) -> tuple[float, float]:
+        """``(alpha, beta)`` of Eq. (51) from ``damping_ratio`` on the beam's first two modes."""
+        w1, w2 = self.circular_frequencies(2)
+        z = self.damping_ratio
+        return 2.0 * z * w1 * w2 / (w1 + w2), 2.0 * z / (w1 + w2)
+
+    def modal_matrices(self, modes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Diagonals of the beam-only modal mass, damping and stiffness ``M*1, C*1, K*1``.
+
+        ``M*1 = m_b L / 2``, ``K*1 = (L/2) EI (j pi / L)^4``,
+        ``C*1 = alpha M*1 + beta K*1 + a_b K*1`` (Eq. 50–51).
+        """
+        k = self.wavenumbers(modes)
+        m = np.full(modes, 0.5 * self.mass * self.span)
+        kk = 0.5 * self.span * self.EI * k**4
+        alpha, beta = self.rayleigh_coefficients()
+        c = alpha * m + (beta + self.damping_constant) * kk
+        return m, c, kk
+
+    def modal_damping_ratios(self, modes: int) -> np.ndarray:
+        """Damping ratio each mode actually receives, ``c_j / (2 m_j omega_j)``."""
+        m, c, _ = self.modal_matrices(modes)
+        return c / (2.0 * m * self.circular_frequencies(modes))
+
+    def mode_shapes(self, x, modes: int) -> np.ndarray:
+        """``sin(j pi x / L)`` at sections ``x`` (array, shape ``x.shape + (modes,)``)."""
+        x = np.asarray(x, dtype=float)
+        phi = np.sin(np.multiply.outer(x, self.wavenumbers(modes)))
+        on = (x >= 0.0) & (x <= self.span)
+        return np.where(on[..., None], phi, 0.0)
+
+
+def check_section(bridge: Bridge, x: float, name: str = "section") -> float:
+    """Validate a response section ``0 <= x <= L``."""
+    x = finite(name, x)
+    if not 0.0 <= x <= bridge.span:
+        raise ValueError(f"{name} must lie on the span [0, {bridge.span}], got {x!r}")
+    return x

@@ -1,0 +1,187 @@
+"""The result of one crossing: time histories and peak summaries.
+
+Units are SI.  Beam deflection and vehicle displacements are downward positive, measured from
+static equilibrium.  The bending moment is sagging positive, ``M = -EI y''`` (with ``y``
+downward, a sagging beam has ``y'' < 0``); the shear force is ``V = dM/dx = -EI y'''``.
+Contact forces are the forces the wheels press onto the rails (downward positive), static
+axle load included.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bridge import Bridge, check_section
+
+#: Names of the standard peak metrics (the summary contract of the pipeline).
+METRICS = (
+    "car_disp_max",
+    "car_acc_max",
+    "contact_force_w1_min",
+    "contact_force_w1_max",
+    "bridge_mid_disp_max",
+    "bridge_mid_acc_max",
+    "bridge_mid_moment_max",
+)
+
+#: Units of the standard metrics.
+METRIC_UNITS = {
+    "car_disp_max": "m", "car_acc_max": "m/s2", "contact_force_w1_min": "N",
+    "contact_force_w1_max": "N", "bridge_mid_disp_max": "m", "bridge_mid_acc_max": "m/s2",
+    "bridge_mid_moment_max": "N*m",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Response:
+    """Time histories of a run.
+
+    Attributes
+    ----------
+    t : (nt,) step times [s]; ``t = 0`` when the leading axle is at the left support.
+    q, qd, qdd : (nt, N) generalised displacements, velocities, accelerations; the first
+        ``n_vehicle_dof`` columns are ``[yc, thetac]`` of each car (m, rad), the rest the modal
+        amplitudes ``A_j`` (m).
+    contact : (nt, n_axles) contact forces [N] at every axle (only meaningful on the span).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    contact: np.ndarray
+    bridge: Bridge
+    modes: int
+    n_vehicle_dof: int
+    axle_offsets: np.ndarray
+    speed: float
+    acceleration: float
+    crossing_time: float
+    vehicle_first_axle: tuple
+    vehicle_first_dof: tuple
+    static_loads: np.ndarray
+
+    # --- beam ---------------------------------------------------------------------------
+    @property
+    def modal(self) -> np.ndarray:
+        """Modal amplitudes ``A_j(t)`` [m], shape (nt, n)."""
+        return self.q[:, self.n_vehicle_dof:]
+
+    def _shape(self, x, order: int) -> np.ndarray:
+        x = self.bridge.span / 2 if x is None else check_section(self.bridge, x)
+        k = self.bridge.wavenumbers(self.modes)
+        return [np.sin, np.cos, lambda z: -np.sin(z), lambda z: -np.cos(z)][order](k * x) * k**order
+
+    def deflection(self, x: float | None = None) -> np.ndarray:
+        """Beam deflection ``y(x, t)`` [m] at section ``x`` (default midspan)."""
+        return self.q[:, self.n_vehicle_dof:] @ self._shape(x, 0)
+
+    def beam_velocity(self, x: float | None = None) -> np.ndarray:
+        """``dy/dt`` [m/s] at ``x``."""
+        return self.qd[:, self.n_vehicle_dof:] @ self._shape(x, 0)
+
+    def beam_acceleration(self, x: float | None = None) -> np.ndarray:
+        """``d2y/dt2`` [m/s^2] at ``x``."""
+        return self.qdd[:, self.n_vehicle_dof:] @ self._shape(x, 0)
+
+    def moment(self, x: float | None = None) -> np.ndarray:
+        """Bending moment ``M = -EI y''`` [N m] at ``x``, sagging positive."""
+        return -self.bridge.EI * (self.q[:, self.n_vehicle_dof:] @ self._shape(x, 2))
+
+    def shear(self, x: float | None = None) -> np.ndarray:
+        """Shear force ``V = dM/dx = -EI y'''`` [N] at ``x``."""
+        return -self.bridge.EI * (self.q[:, self.n_vehicle_dof:] @ self._shape(x, 3))
+
+    # --- vehicles -----------------------------------------------------------------------
+    @property
+    def n_cars(self) -> int:
+        return self.n_vehicle_dof // 2
+
+    def _car_dof(self, car: int) -> int:
+        dofs = [d for d in self.vehicle_first_dof if d >= 0]
+        if not dofs:
+            raise ValueError("this vehicle has no car-body degrees of freedom")
+        if not 0 <= car < len(dofs):
+            raise ValueError(f"car must be in 0..{len(dofs) - 1}, got {car!r}")
+        return dofs[car]
+
+    def car_displacement(self, car: int = 0) -> np.ndarray:
+        """Car-body centre vertical displacement ``yc`` [m] of car ``car`` (0 = leading)."""
+        return self.q[:, self._car_dof(car)]
+
+    def car_acceleration(self, car: int = 0) -> np.ndarray:
+        """Car-body centre vertical acceleration [m/s^2]."""
+        return self.qdd[:, self._car_dof(car)]
+
+    def car_pitch(self, car: int = 0) -> np.ndarray:
+        """Car-body pitch ``thetac`` [rad], clockwise positive."""
+        return self.q[:, self._car_dof(car) + 1]
+
+    def axle_positions(self) -> np.ndarray:
+        """Axle positions ``x(t)`` [m] from the left support, shape (nt, n_axles)."""
+        s = self.speed * self.t + 0.5 * self.acceleration * self.t**2
+        return s[:, None] - self.axle_offsets[None, :]
+
+    def on_span(self) -> np.ndarray:
+        """Boolean (nt, n_axles): the axle is on the span."""
+        x = self.axle_positions()
+        return (x >= 0.0) & (x <= self.bridge.span)
+
+    def contact_force(self, axle: int) -> np.ndarray:
+        """Contact force [N] of axle ``axle`` (global index), NaN while it is off the span."""
+        q = self.contact[:, axle]
+        return np.where(self.on_span()[:, axle], q, np.nan)
+
+    # --- summaries ----------------------------------------------------------------------
+    def window(self, include_tail: bool = False) -> np.ndarray:
+        """Mask of the crossing window (first axle on to last axle off), or all steps."""
+        if include_tail:
+            return np.ones_like(self.t, dtype=bool)
+        return self.t <= self.crossing_time * (1.0 + 1e-12)
+
+    def peaks(self, include_tail: bool = False) -> dict:
+        """The standard metrics (see :data:`METRICS`) over the crossing window.
+
+        ``contact_force_w1_*`` is the rear wheelset of the rear bogie of the leading car, while
+        it is on the span.  Car metrics and contact forces are NaN for moving forces.
+        """
+        w = self.window(include_tail)
+        out = {}
+        has_car = any(d >= 0 for d in self.vehicle_first_dof)
+        if has_car:
+            out["car_disp_max"] = float(np.max(self.car_displacement()[w]))
+            out["car_acc_max"] = float(np.max(np.abs(self.car_acceleration()[w])))
+            first_car = next(k for k, d in enumerate(self.vehicle_first_dof) if d >= 0)
+            a1 = self.vehicle_first_axle[first_car]
+            m = w & self.on_span()[:, a1]
+            f = self.contact[m, a1]
+            out["contact_force_w1_min"] = float(f.min()) if f.size else np.nan
+            out["contact_force_w1_max"] = float(f.max()) if f.size else np.nan
+        else:
+            for k in METRICS[:4]:
+                out[k] = np.nan
+        out["bridge_mid_disp_max"] = float(np.max(self.deflection()[w]))
+        out["bridge_mid_acc_max"] = float(np.max(np.abs(self.beam_acceleration()[w])))
+        out["bridge_mid_moment_max"] = float(np.max(self.moment()[w]))
+        return out
+
+    def histories(self) -> dict:
+        """The standard channels as a dict of arrays (``t`` and the pipeline's channel names)."""
+        out = {"t": self.t, "bridge_mid_disp": self.deflection(),
+               "bridge_mid_acc": self.beam_acceleration(), "bridge_mid_moment": self.moment()}
+        if any(d >= 0 for d in self.vehicle_first_dof):
+            first_car = next(k for k, d in enumerate(self.vehicle_first_dof) if d >= 0)
+            a1 = self.vehicle_first_axle[first_car]
+            out["car_disp"] = self.car_displacement()
+            out["car_acc"] = self.car_acceleration()
+            out["contact_force_w1"] = self.contact_force(a1)
+        return out
+
+    def to_pandas(self):
+        """The standard channels as a :class:`pandas.DataFrame` indexed by ``t``."""
+        import pandas as pd  # optional at import time: the core does not need pandas
+
+        h = self.histories()
+        return pd.DataFrame(h).set_index("t")
