@@ -1,0 +1,146 @@
+"""Straightforward reference implementation of the same model and integrators.
+
+At every time step it assembles the full ``M(t), C(t), K(t)`` and ``F(t)`` of Eq. (50) with
+numpy from the wheelset mode-shape matrix ``Phi`` (axles x modes) and solves the effective
+system with ``numpy.linalg.solve``, one run at a time — the way most research codes (and the
+paper's own program) are written.  It is the baseline of the throughput benchmark and the
+oracle the compiled kernel is tested against (1e-9 relative).
+
+With ``w = Phi A + r`` the wheelset displacements (Eq. 11) and the constraint derivatives
+(Eqs. 12–13) ``w' = Phi A' + v Phi' A + v r'``,
+``w'' = Phi A'' + 2 v Phi' A' + (v^2 Phi'' + a Phi') A + v^2 r'' + a r'``::
+
+    M = [[Mv, 0], [0, Mb + Phi^T Mw Phi]]
+    C = [[Cv, -CG^T Phi], [-Phi^T CG, Cb + Phi^T Cs Phi + 2 v Phi^T Mw Phi']]
+    K = [[Kv, -KG^T Phi - v CG^T Phi'],
+         [-Phi^T KG, Kb + Phi^T Ks Phi + v Phi^T Cs Phi' + Phi^T Mw (v^2 Phi'' + a Phi')]]
+    F = [KG^T r + v CG^T r',  Phi^T (P - Ks r - v Cs r' - Mw (v^2 r'' + a r'))]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .irregularity import Smooth
+from .response import Response
+from .simulation import SolverSettings, time_grid
+from .vehicles import GRAVITY, vehicle_matrices
+
+
+class ReferenceModel:
+    """Full-matrix assembly of Eq. (50) for one vehicle/train on one bridge."""
+
+    def __init__(self, vehicle, bridge, modes: int, speed: float, acceleration: float = 0.0,
+                 irregularity=None, gravity: float = GRAVITY):
+        self.vm = vehicle_matrices(vehicle, gravity)
+        self.bridge = bridge
+        self.n = modes
+        self.v0 = speed
+        self.a = acceleration
+        self.irr = irregularity if irregularity is not None else Smooth()
+        self.k = bridge.wavenumbers(modes)
+        m, c, kk = bridge.modal_matrices(modes)
+        self.Mb, self.Cb, self.Kb = np.diag(m), np.diag(c), np.diag(kk)
+
+    def kinematics(self, t: float):
+        """Axle positions, speed, mode-shape matrices and irregularity at time ``t``."""
+        s = self.v0 * t + 0.5 * self.a * t * t
+        v = self.v0 + self.a * t
+        x = s - self.vm.axle_offsets
+        on = (x >= 0.0) & (x <= self.bridge.span)
+        kx = np.outer(x, self.k)
+        Phi = np.where(on[:, None], np.sin(kx), 0.0)
+        dPhi = np.where(on[:, None], self.k * np.cos(kx), 0.0)
+        ddPhi = -Phi * self.k**2
+        r, r1, r2 = (np.asarray(z, dtype=float) for z in self.irr.evaluate(x))
+        return v, Phi, dPhi, ddPhi, r, r1, r2
+
+    def matrices(self, t: float):
+        """Full ``M, C, K, F`` at time ``t``."""
+        vm, a = self.vm, self.a
+        v, Phi, dPhi, ddPhi, r, r1, r2 = self.kinematics(t)
+        nd, n = vm.n_dof, self.n
+        N = nd + n
+        M = np.zeros((N, N))
+        C = np.zeros((N, N))
+        K = np.zeros((N, N))
+        F = np.zeros(N)
+        M[:nd, :nd] = vm.Mv
+        C[:nd, :nd] = vm.Cv
+        K[:nd, :nd] = vm.Kv
+        M[nd:, nd:] = self.Mb + Phi.T @ vm.Mw @ Phi
+        C[:nd, nd:] = -vm.CG.T @ Phi
+        C[nd:, :nd] = -Phi.T @ vm.CG
+        C[nd:, nd:] = self.Cb + Phi.T @ vm.Cs @ Phi + 2 * v * Phi.T @ vm.Mw @ dPhi
+        K[:nd, nd:] = -vm.KG.T @ Phi - v * vm.CG.T @ dPhi
+        K[nd:, :nd] = -Phi.T @ vm.KG
+        K[nd:, nd:] = (self.Kb + Phi.T @ vm.Ks @ Phi + v * Phi.T @ vm.Cs @ dPhi
+                       + Phi.T @ vm.Mw @ (v * v * ddPhi + a * dPhi))
+        F[:nd] = vm.KG.T @ r + v * vm.CG.T @ r1
+        F[nd:] = Phi.T @ (vm.P - vm.Ks @ r - v * vm.Cs @ r1 - vm.Mw @ (v * v * r2 + a * r1))
+        return M, C, K, F
+
+    def contact(self, t: float, u, ud, udd) -> np.ndarray:
+        """Contact forces at every axle: ``P - Mw w'' - Ks w - Cs w' + KG qv + CG qv'``."""
+        vm, a = self.vm, self.a
+        v, Phi, dPhi, ddPhi, r, r1, r2 = self.kinematics(t)
+        nd = vm.n_dof
+        A, Ad, Add = u[nd:], ud[nd:], udd[nd:]
+        w = Phi @ A + r
+        wd = Phi @ Ad + v * dPhi @ A + v * r1
+        wdd = Phi @ Add + 2 * v * dPhi @ Ad + (v * v * ddPhi + a * dPhi) @ A + v * v * r2 + a * r1
+        return (vm.P - vm.Mw @ wdd - vm.Ks @ w - vm.Cs @ wd
+                + vm.KG @ u[:nd] + vm.CG @ ud[:nd])
+
+
+def simulate_reference(vehicle, bridge, speed: float, *, acceleration: float = 0.0,
+                       irregularity=None, solver: SolverSettings | None = None,
+                       gravity: float = GRAVITY) -> Response:
+    """Same contract as :func:`vbi_study.simulate`, by full assembly at every step."""
+    solver = solver or SolverSettings()
+    model = ReferenceModel(vehicle, bridge, solver.modes, speed, acceleration, irregularity, gravity)
+    vm = model.vm
+    t_cross, nsteps = time_grid(vm.length, bridge, speed, acceleration, solver)
+    dt = solver.dt
+    N = vm.n_dof + solver.modes
+    U = np.zeros((nsteps + 1, N))
+    V = np.zeros((nsteps + 1, N))
+    A = np.zeros((nsteps + 1, N))
+    Q = np.zeros((nsteps + 1, vm.n_axles))
+    M0, _, _, F0 = model.matrices(0.0)
+    A[0] = np.linalg.solve(M0, F0)
+    Q[0] = model.contact(0.0, U[0], V[0], A[0])
+    if solver.method == "wilson-theta":
+        th = solver.theta
+        tau = th * dt
+        a0, a1 = 6 / tau**2, 3 / tau
+        a2, a3 = 2 * a1, tau / 2
+        for k in range(nsteps):
+            t = k * dt
+            M, C, K, F = model.matrices(t + tau)
+            Khat = K + a0 * M + a1 * C
+            Rhat = F + M @ (a0 * U[k] + a2 * V[k] + 2 * A[k]) + C @ (a1 * U[k] + 2 * V[k] + a3 * A[k])
+            ut = np.linalg.solve(Khat, Rhat)
+            A[k + 1] = a0 / th * (ut - U[k]) - a2 / th * V[k] + (1 - 3 / th) * A[k]
+            V[k + 1] = V[k] + dt / 2 * (A[k + 1] + A[k])
+            U[k + 1] = U[k] + dt * V[k] + dt**2 / 6 * (A[k + 1] + 2 * A[k])
+            Q[k + 1] = model.contact(t + dt, U[k + 1], V[k + 1], A[k + 1])
+    else:
+        b, g = solver.beta, solver.gamma
+        a0, a1 = 1 / (b * dt**2), g / (b * dt)
+        a2, a3 = 1 / (b * dt), 1 / (2 * b) - 1
+        a4, a5 = g / b - 1, dt / 2 * (g / b - 2)
+        for k in range(nsteps):
+            t = (k + 1) * dt
+            M, C, K, F = model.matrices(t)
+            Khat = K + a0 * M + a1 * C
+            Rhat = F + M @ (a0 * U[k] + a2 * V[k] + a3 * A[k]) + C @ (a1 * U[k] + a4 * V[k] + a5 * A[k])
+            U[k + 1] = np.linalg.solve(Khat, Rhat)
+            A[k + 1] = a0 * (U[k + 1] - U[k]) - a2 * V[k] - a3 * A[k]
+            V[k + 1] = V[k] + dt * ((1 - g) * A[k] + g * A[k + 1])
+            Q[k + 1] = model.contact(t, U[k + 1], V[k + 1], A[k + 1])
+    return Response(t=np.arange(nsteps + 1) * dt, q=U, qd=V, qdd=A, contact=Q, bridge=bridge,
+                    modes=solver.modes, n_vehicle_dof=vm.n_dof, axle_offsets=vm.axle_offsets,
+                    speed=speed, acceleration=acceleration, crossing_time=t_cross,
+                    vehicle_first_axle=vm.vehicle_first_axle,
+                    vehicle_first_dof=vm.vehicle_first_dof, static_loads=vm.P)

@@ -1,0 +1,118 @@
+"""An independent formulation of the freight car on the beam, for the tests.
+
+Written from Newton–Euler equations of each rigid body (car body, two bogie frames, four
+wheelsets) with the wheel–rail contact forces and the bogie–wheelset forces as unknown
+multipliers, instead of the paper's energy method with the constraints eliminated.  At each
+right-hand-side evaluation one linear system gives all accelerations and multipliers; the
+state (yc, thetac, A and rates) is integrated by scipy's DOP853 at tight tolerance.
+Signs: downward and clockwise positive, as in the paper.  Smooth surface, constant speed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+
+def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: int, g=9.81):
+    mc, Jc, kv, cv = car["mc"], car["Jc"], car["kv"], car["cv"]
+    mt, Jt, mw = car["mt"], car["Jt"], car["mw"]
+    L1, L2, Lt = car["L1"], car["L2"], car["Lt"]
+    L, EI, m, zeta = bridge["L"], bridge["EI"], bridge["m"], bridge["zeta"]
+    n = modes
+    j = np.arange(1, n + 1)
+    kj = j * np.pi / L
+    w = kj**2 * np.sqrt(EI / m)
+    w1, w2 = (np.arange(1, 3) * np.pi / L) ** 2 * np.sqrt(EI / m)
+    alpha, beta = 2 * zeta * w1 * w2 / (w1 + w2), 2 * zeta / (w1 + w2)
+    Mj = 0.5 * m * L
+    Kj = Mj * w**2
+    Cj = alpha * Mj + beta * Kj
+    offsets = np.array([L1 + L2 + 2 * Lt, L1 + L2, 2 * Lt, 0.0])
+    Pc = (mc * g * L2 / (L1 + L2), mc * g * L1 / (L1 + L2))
+
+    # unknown vector: [yc'', th'', yt1'', tt1'', yt2'', tt2'', yw1..4'', A''(n), R1..4, Fb1..4]
+    nu = 10 + n + 8
+    iA, iR, iF = 10, 10 + n, 14 + n
+
+    def kin(t, A, Ad):
+        x = v * t - offsets
+        on = (x >= 0) & (x <= L)
+        ph = np.where(on[:, None], np.sin(np.outer(x, kj)), 0.0)
+        dph = np.where(on[:, None], kj * np.cos(np.outer(x, kj)), 0.0)
+        yw = ph @ A
+        ywd = ph @ Ad + v * dph @ A
+        bias = 2 * v * dph @ Ad - v * v * (ph * kj**2) @ A  # w'' = ph A'' + bias
+        return ph, yw, ywd, bias
+
+    def rhs(t, s):
+        yc, th = s[0], s[1]
+        A = s[2:2 + n]
+        ycd, thd = s[2 + n], s[3 + n]
+        Ad = s[4 + n:4 + 2 * n]
+        ph, yw, ywd, bias = kin(t, A, Ad)
+        yt = np.array([(yw[0] + yw[1]) / 2, (yw[2] + yw[3]) / 2])
+        ytd = np.array([(ywd[0] + ywd[1]) / 2, (ywd[2] + ywd[3]) / 2])
+        d = np.array([yt[0] - yc + L1 * th, yt[1] - yc - L2 * th])
+        dd = np.array([ytd[0] - ycd + L1 * thd, ytd[1] - ycd - L2 * thd])
+        fs = kv * d + cv * dd  # suspension extension force: pulls car down, bogie up
+        Mx = np.zeros((nu, nu))
+        b = np.zeros(nu)
+        r = 0
+        # car body
+        Mx[r, 0] = mc; b[r] = fs[0] + fs[1]; r += 1
+        Mx[r, 1] = Jc; b[r] = -L1 * fs[0] + L2 * fs[1]; r += 1
+        for k in range(2):  # bogie frames
+            iy, it = 2 + 2 * k, 3 + 2 * k
+            h0, h1 = 2 * k, 2 * k + 1
+            Mx[r, iy] = mt; Mx[r, iF + h0] = 1; Mx[r, iF + h1] = 1
+            b[r] = mt * g + Pc[k] - fs[k]; r += 1
+            if Lt > 0:
+                Mx[r, it] = Jt; Mx[r, iF + h0] = -Lt; Mx[r, iF + h1] = Lt
+                b[r] = 0.0
+            else:
+                Mx[r, it] = 1.0
+            r += 1
+        for h in range(4):  # wheelsets
+            Mx[r, 6 + h] = mw; Mx[r, iF + h] = -1; Mx[r, iR + h] = 1
+            b[r] = mw * g; r += 1
+        for jj in range(n):  # beam modes
+            Mx[r, iA + jj] = Mj
+            Mx[r, iR:iR + 4] = -ph[:, jj]
+            b[r] = -Cj[jj] * Ad[jj] - Kj[jj] * A[jj]; r += 1
+        for h in range(4):  # wheel on the beam surface
+            Mx[r, 6 + h] = 1; Mx[r, iA:iA + n] = -ph[h]
+            b[r] = bias[h]; r += 1
+        for k in range(2):  # bogie rigidly tied to its wheelsets
+            h0, h1 = 2 * k, 2 * k + 1
+            Mx[r, 2 + 2 * k] = 1; Mx[r, 6 + h0] = -0.5; Mx[r, 6 + h1] = -0.5; r += 1
+            if Lt > 0:
+                Mx[r, 3 + 2 * k] = 2 * Lt; Mx[r, 6 + h0] = 1; Mx[r, 6 + h1] = -1
+            else:  # no pitch: the two wheelsets share the bogie's force equally
+                Mx[r, iF + h0] = 1; Mx[r, iF + h1] = -1
+            r += 1
+        assert r == nu
+        sol = np.linalg.solve(Mx, b)
+        return sol
+
+    def f(t, s):
+        u = rhs(t, s)
+        return np.concatenate([s[2 + n:], [u[0], u[1]], u[iA:iA + n]])
+
+    y0 = np.zeros(4 + 2 * n)
+    sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval,
+                    rtol=1e-11, atol=1e-14, max_step=0.002)
+    out = np.array([rhs(t, s) for t, s in zip(sol.t, sol.y.T)])
+    A = sol.y[2:2 + n].T
+    Add = out[:, iA:iA + n]
+    mid = np.sin(kj * L / 2)
+    return {
+        "t": sol.t,
+        "car_disp": sol.y[0],
+        "car_acc": out[:, 0],
+        "contact_w1": out[:, iR],
+        "x_w1": v * sol.t - offsets[0],
+        "bridge_mid_disp": A @ mid,
+        "bridge_mid_acc": Add @ mid,
+        "bridge_mid_moment": EI * (A @ (kj**2 * mid)),
+    }

@@ -1,0 +1,44 @@
+"""The compiled kernel against the full-assembly reference implementation: 1e-9 relative."""
+
+import numpy as np
+import pytest
+
+from vbi_study import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, LOU_ZENG_2007_SECTION4_BRIDGE,
+                       LOU_ZENG_2007_SECTION4_CAR, CosineDip, MovingForces, SampledProfile,
+                       SolverSettings, Train, simulate)
+from vbi_study.reference import simulate_reference
+
+PROFILE = SampledProfile(np.linspace(-15, 25, 401), 5e-4 * np.sin(np.linspace(-15, 25, 401) * 1.3))
+CASES = {
+    "paper-n1": (LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, 27.78, 0.0, None, 1),
+    "paper-n5-dip": (LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, 27.78, 0.0, CosineDip(1e-3, 3.0, 10.0), 5),
+    "paper-n15-accel": (LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, 20.0, 1.5, PROFILE, 15),
+    "section4": (LOU_ZENG_2007_SECTION4_CAR, LOU_ZENG_2007_SECTION4_BRIDGE, 27.78, 0.0, None, 2),
+    "train": (Train((LOU_ZENG_2007_CAR, MovingForces((0.0, 2.5), (1e5, 1.2e5)), LOU_ZENG_2007_CAR),
+                    gaps=(2.0, 3.0)), LOU_ZENG_2007_BRIDGE, 25.0, -0.5, CosineDip(2e-3, 1.0, 7.0), 4),
+}
+
+
+def rel(a, b):
+    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+
+
+@pytest.mark.parametrize("method", ["wilson-theta", "newmark"])
+@pytest.mark.parametrize("case", CASES)
+def test_fast_path_equals_reference(case, method):
+    veh, br, v, a, irr, n = CASES[case]
+    s = SolverSettings(method=method, modes=n, dt=0.004, tail=0.2)
+    fast = simulate(veh, br, v, acceleration=a, irregularity=irr, solver=s, check_resolution=False)
+    ref = simulate_reference(veh, br, v, acceleration=a, irregularity=irr, solver=s)
+    for i in range(ref.q.shape[1]):
+        for x, y in ((fast.q, ref.q), (fast.qd, ref.qd), (fast.qdd, ref.qdd)):
+            assert rel(x[:, i], y[:, i]) < 1e-9
+    assert rel(fast.contact, ref.contact) < 1e-9
+    pf, pr = fast.peaks(), ref.peaks()
+    for k in pf:
+        if np.isfinite(pr[k]):
+            assert abs(pf[k] - pr[k]) <= 1e-9 * abs(pr[k])
+    for k, h in fast.histories().items():
+        g = ref.histories()[k]
+        ok = np.isfinite(g)
+        assert rel(h[ok], g[ok]) < 1e-9
