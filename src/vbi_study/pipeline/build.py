@@ -1,0 +1,82 @@
+"""Turn a resolved study case (plain dict) into the core's model objects."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from .. import trains
+from .._validate import finite, positive
+from ..bridge import Bridge
+from ..irregularity import CosineDip, Smooth
+from ..simulation import SolverSettings
+from ..vehicles import FreightCar, MovingForces, Train
+from .study import FREIGHT_KEYS
+
+
+def build_vehicle(spec: dict):
+    kind = spec["kind"]
+    if kind == "freight-car":
+        return FreightCar(**{k: spec[k] for k in FREIGHT_KEYS})
+    if kind == "moving-force":
+        return MovingForces(tuple(a["offset"] for a in spec["axles"]), tuple(a["load"] for a in spec["axles"]))
+    if kind == "hslm-a":
+        return trains.hslm_a(spec["train"])
+    if kind == "csv":
+        return axles_from_csv(spec["path"])
+    if kind == "train":
+        cars = tuple(build_vehicle(c) for c in spec["cars"])
+        spacing = spec["spacing"]
+        gaps = tuple(spacing) if isinstance(spacing, list) else spacing
+        return Train(cars, gaps)
+    raise ValueError(f"vehicle.kind unknown {kind!r}")
+
+
+def axles_from_csv(path) -> MovingForces:
+    """A train from a CSV with columns ``offset`` [m] and ``load`` [N] (header required)."""
+    p = Path(path)
+    try:
+        rows = list(csv.DictReader(p.open()))
+    except OSError as exc:
+        raise ValueError(f"vehicle.path cannot read {path!r}: {exc.strerror}") from None
+    if not rows or not {"offset", "load"} <= set(rows[0]):
+        raise ValueError(f"vehicle.path {path!r} needs columns 'offset' and 'load'")
+    try:
+        off = [float(r["offset"]) for r in rows]
+        load = [float(r["load"]) for r in rows]
+    except ValueError:
+        raise ValueError(f"vehicle.path {path!r} holds a non-numeric offset or load") from None
+    m = min(off)
+    return MovingForces(tuple(o - m for o in off), tuple(load))
+
+
+def build_bridge(spec: dict) -> Bridge:
+    return Bridge(span=spec["span"], E=spec["E"], I=spec["I"], mass=spec["mass"],
+                  damping_ratio=spec.get("damping_ratio", 0.0),
+                  damping_constant=spec.get("damping_constant", 0.0))
+
+
+def build_irregularity(spec: dict, bridge: Bridge, vehicle_length: float):
+    kind = spec["kind"]
+    if kind == "smooth":
+        return Smooth()
+    if kind == "cosine-dip":
+        return CosineDip(depth=spec["depth"], length=spec["length"], position=spec["position"])
+    raise ValueError(f"irregularity.kind unsupported {kind!r}")
+
+
+def build_models(case: dict) -> dict:
+    """Keyword arguments for :func:`vbi_study.simulate` (plus ``vehicle``, ``bridge``)."""
+    positive("speed", case["speed"])
+    finite("acceleration", case["acceleration"])
+    positive("gravity", case["gravity"])
+    vehicle = build_vehicle(case["vehicle"])
+    bridge = build_bridge(case["bridge"])
+    s = case["solver"]
+    solver = SolverSettings(method=s["method"], dt=s["dt"], modes=s["modes"], theta=s["theta"],
+                            beta=s["beta"], gamma=s["gamma"], tail=s["tail"])
+    length = vehicle.matrices().length
+    irregularity = build_irregularity(case["irregularity"], bridge, length)
+    return dict(vehicle=vehicle, bridge=bridge, speed=case["speed"],
+                acceleration=case["acceleration"], irregularity=irregularity, solver=solver,
+                gravity=case["gravity"])

@@ -1,0 +1,178 @@
+"""The ``vbi-study`` command line."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from .. import __version__
+
+
+def _fail(message: str, code: int = 2):
+    click.echo(f"vbi-study: error: {message}", err=True)
+    sys.exit(code)
+
+
+def _load(path):
+    from .study import StudyError, load_study
+
+    try:
+        return load_study(path)
+    except StudyError as exc:
+        _fail(str(exc))
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="vbi-study")
+def main():
+    """Railway vehicle-bridge interaction studies (Lou & Zeng 2007 and beyond)."""
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", default="results", show_default=True, type=click.Path(file_okay=False),
+              help="Folder that receives <out>/<name>/.")
+@click.option("--jobs", "-j", default=-1, show_default=True, help="Worker processes (-1: all cores).")
+@click.option("--backend", type=click.Choice(["loky", "dask"]), default="loky", show_default=True)
+@click.option("--scheduler", default=None, help="Dask scheduler address (with --backend dask).")
+@click.option("--force", is_flag=True, help="Rerun runs already stored.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@click.option("--batch-size", type=int, default=None, help="Runs per task (default: automatic).")
+def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
+    """Run STUDY.yaml and store its results in Parquet."""
+    from .runner import run_study
+
+    s = _load(study)
+    try:
+        res = run_study(s, out=out, jobs=jobs, backend=backend, scheduler=scheduler, force=force,
+                        progress=not quiet, batch_size=batch_size)
+    except ValueError as exc:
+        _fail(str(exc))
+    dest = Path(out) / s.name
+    click.echo(f"{s.name}: {res.ok} ok, {res.failed} failed, {res.skipped} already stored "
+               f"({res.total} runs) in {res.wall_s:.2f} s -> {dest}", err=True)
+    for e in res.errors:
+        click.echo(f"  failed {e}", err=True)
+    if res.interrupted:
+        click.echo("interrupted: finished runs are stored; run again to resume", err=True)
+        sys.exit(130)
+    if s.reference and res.ok:
+        from .tables import build_table, load_summary, read_reference, render
+
+        ref = read_reference(s.reference["table"])
+        by = s.reference.get("by") or s.grid_keys()[0].replace(".", "_")
+        try:
+            click.echo(render(build_table(load_summary(dest), by, reference=ref), "text", by))
+        except ValueError:
+            pass
+    sys.exit(1 if res.failed else 0)
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--limit", default=50, show_default=True, help="Rows to show (0: all).")
+def expand(study, limit):
+    """List the runs of STUDY.yaml without running them."""
+    s = _load(study)
+    keys = s.grid_keys()
+    click.echo(f"{s.n_runs} runs")
+    head = ["run_id"] + [k for k in keys]
+    rows = []
+    for i, (rid, gv, _) in enumerate(s.cases()):
+        if limit and i >= limit:
+            break
+        rows.append([rid] + [str(gv.get(k)) for k in keys])
+    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    click.echo("  ".join(h.ljust(w) for h, w in zip(head, widths)))
+    for r in rows:
+        click.echo("  ".join(c.ljust(w) for c, w in zip(r, widths)))
+    if limit and s.n_runs > limit:
+        click.echo(f"... {s.n_runs - limit} more")
+
+
+def _where(pairs):
+    out = {}
+    for p in pairs:
+        if "=" not in p:
+            _fail(f"--where expects KEY=VALUE, got {p!r}")
+        k, v = p.split("=", 1)
+        out[k] = v
+    return out
+
+
+@main.command()
+@click.argument("result", type=click.Path(file_okay=False))
+@click.option("--by", required=True, help="Column whose values become the table's columns.")
+@click.option("--format", "fmt", type=click.Choice(["text", "markdown", "csv", "latex"]), default="text")
+@click.option("--reference", default=None, help="Reference table (paper-table1, paper-table2 or a CSV).")
+@click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
+def table(result, by, fmt, reference, where):
+    """Print a paper-style table of a stored study RESULT (results/<name>)."""
+    from .store import Store
+    from .tables import build_table, load_summary, read_reference, render
+
+    try:
+        df = load_summary(result, _where(where))
+        if reference is None:
+            ref_spec = (Store(Path(result)).read_manifest().get("reference") or {})
+            reference = ref_spec.get("table")
+        ref = read_reference(reference) if reference else None
+        click.echo(render(build_table(df, by, reference=ref), fmt, by), nl=False)
+    except ValueError as exc:
+        _fail(str(exc))
+
+
+@main.command()
+@click.argument("result", type=click.Path(file_okay=False))
+@click.option("--run", "run_id", default=None, help="run_id whose histories to draw (default: first).")
+@click.option("--channels", default="bridge_mid_disp,bridge_mid_acc,car_disp,car_acc",
+              show_default=True, help="Comma-separated history channels.")
+@click.option("--x", "x", default=None, help="Draw metric-vs-parameter curves against this column.")
+@click.option("--y", "y", default=None, help="Comma-separated metrics for --x curves.")
+@click.option("--hue", default=None, help="Column giving one curve per value (with --x).")
+@click.option("--output", "-o", default=None, type=click.Path(dir_okay=False), help="PNG file.")
+def plot(result, run_id, channels, x, y, hue, output):
+    """Draw time histories (paper Figs. 3-6) or metric curves from stored results (PNG)."""
+    from . import plots
+
+    try:
+        if x:
+            path = plots.metric_curves(result, x, (y or "bridge_mid_disp_max").split(","), hue, output)
+        else:
+            path = plots.histories(result, run_id, channels.split(","), output)
+    except ValueError as exc:
+        _fail(str(exc))
+    click.echo(str(path))
+
+
+@main.command()
+@click.option("--pipeline", "pipeline_file", default="pipeline/paper.yaml", show_default=True,
+              type=click.Path(dir_okay=False), help="Declared steps to run.")
+@click.option("--out", default="results", show_default=True, type=click.Path(file_okay=False))
+@click.option("--jobs", "-j", default=-1, show_default=True)
+def reproduce(pipeline_file, out, jobs):
+    """Regenerate results/ (tables, figures, comparison report) from studies/."""
+    from .reproduce import reproduce as run_pipeline
+
+    try:
+        for line in run_pipeline(pipeline_file, out, jobs=jobs):
+            click.echo(line, err=True)
+    except ValueError as exc:
+        _fail(str(exc))
+
+
+@main.command()
+@click.option("--quick", is_flag=True, help="Smaller workloads (a smoke run).")
+@click.option("--output", "-o", default="results/benchmarks.md", show_default=True)
+def bench(quick, output):
+    """Throughput benchmark: fast path vs the full-assembly baseline."""
+    from .bench import run_benchmarks
+
+    text = run_benchmarks(quick=quick, output=output)
+    click.echo(text)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,217 @@
+"""Execute a study: joblib fan-out (local processes or a Dask cluster), streamed to Parquet.
+
+Runs are grouped into batches so thousands of small crossings are not dominated by dispatch;
+finished batches stream back as they complete and are flushed to new Parquet parts every few
+seconds.  A run that raises is recorded with ``status = "failed"`` and its error; the others
+finish.  Re-running a study skips the runs already stored with status ok.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..response import METRICS
+from .store import Store, provenance
+
+FLUSH_SECONDS = 5.0
+FLUSH_ROWS = 50_000
+
+
+def flatten(case: dict, prefix: str = "") -> dict:
+    """Scalar leaves of a case as ``a_b_c`` columns; lists become JSON text."""
+    out = {}
+    for k, v in case.items():
+        name = f"{prefix}_{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(flatten(v, name))
+        elif isinstance(v, list):
+            out[name] = json.dumps(v, sort_keys=True)
+        else:
+            out[name] = v
+    return out
+
+
+def column_name(key: str) -> str:
+    return key.replace(".", "_")
+
+
+def _simulate_case(case: dict):
+    from .build import build_models
+    from ..simulation import simulate
+
+    return simulate(**build_models(case))
+
+
+def run_one(run_id: str, case: dict, histories: bool):
+    """Run one case; never raises.  Returns (metrics row, histories table or None)."""
+    row = {"run_id": run_id}
+    t0 = time.perf_counter()
+    hist = None
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            resp = _simulate_case(case)
+            peaks = resp.peaks()
+        row.update(peaks)
+        row["status"] = "ok"
+        row["error"] = ""
+        row["warnings"] = "; ".join(dict.fromkeys(str(w.message) for w in caught))
+        row["n_steps"] = len(resp.t) - 1
+        if histories:
+            import pyarrow as pa
+
+            h = resp.histories()
+            cols = {"run_id": pa.array([run_id] * len(resp.t))}
+            cols.update({k: pa.array(np.asarray(v, dtype=float)) for k, v in h.items()})
+            hist = pa.table(cols)
+    except Exception as exc:  # recorded, the study goes on
+        row.update({m: math.nan for m in METRICS})
+        row["status"] = "failed"
+        row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        row["warnings"] = ""
+        row["n_steps"] = 0
+    row["elapsed_s"] = time.perf_counter() - t0
+    return row, hist
+
+
+def run_batch(items, histories: bool):
+    """Worker entry point: a list of (run_id, case) -> list of (row, histories)."""
+    return [run_one(rid, case, histories) for rid, case in items]
+
+
+@dataclass
+class Outcome:
+    total: int
+    skipped: int
+    ok: int = 0
+    failed: int = 0
+    interrupted: bool = False
+    wall_s: float = 0.0
+    errors: list = field(default_factory=list)
+
+
+def _progress(total, enabled):
+    from tqdm import tqdm
+
+    return tqdm(total=total, disable=not enabled, file=sys.stderr, unit="run", mininterval=0.5,
+                dynamic_ncols=True, smoothing=0.1)
+
+
+def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
+              scheduler: str | None = None, force: bool = False, progress: bool = True,
+              batch_size: int | None = None) -> Outcome:
+    """Run every pending run of ``study`` and stream the results into ``out/<name>/``."""
+    from joblib import Parallel, delayed, parallel_config
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    root = (out / study.name).resolve()
+    if out.resolve() not in root.parents:
+        raise ValueError(f"study name {study.name!r} would write outside {out}")
+    store = Store(root)
+    if force:
+        store.clear()
+    else:
+        store.drop_not_ok()
+    done = store.finished_ids()
+
+    grid_cols = [column_name(k) for k in study.grid_keys()]
+    rows_meta = {}
+    pending = []
+    seen = set()
+    n_total = 0
+    for rid, gv, case in study.cases():
+        n_total += 1
+        if rid in seen:
+            continue
+        seen.add(rid)
+        if rid in done:
+            continue
+        pending.append((rid, case))
+        rows_meta[rid] = {**flatten(case), **{column_name(k): v for k, v in gv.items()}}
+    columns = sorted({c for m in rows_meta.values() for c in m})
+    outcome = Outcome(total=len(seen), skipped=len(seen) - len(pending))
+
+    meta = provenance(study)
+    manifest = dict(meta, status="running", out=str(root), grid_columns=grid_cols,
+                    metrics=list(METRICS))
+    store.write_manifest(manifest)
+
+    n_pending = len(pending)
+    ncpu = os.cpu_count() or 1
+    n_jobs = ncpu if jobs in (None, -1, 0) else max(1, int(jobs))
+    if batch_size is None:
+        batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
+    batches = [pending[i:i + batch_size] for i in range(0, n_pending, batch_size)]
+    n_jobs = max(1, min(n_jobs, len(batches)))
+    if backend == "loky" and n_pending <= 16:
+        n_jobs = 1  # a handful of crossings run faster here than a worker pool starts
+
+    rows, hists = [], []
+    last_flush = time.monotonic()
+
+    def flush():
+        nonlocal rows, hists, last_flush
+        if rows:
+            full = [{c: r.get(c) for c in columns} | r for r in rows]
+            store.write_summary(full, meta)
+        if hists:
+            store.write_histories(hists, meta)
+        rows, hists = [], []
+        last_flush = time.monotonic()
+
+    bar = _progress(n_pending, progress)
+    client = None
+    try:
+        if backend == "dask":
+            from distributed import Client
+
+            client = Client(scheduler) if scheduler else Client(processes=False)
+            config = dict(backend="dask")
+            return_as = "generator"
+        elif backend == "loky":
+            config = dict(backend="loky" if n_jobs > 1 else "sequential")
+            return_as = "generator_unordered"
+        else:
+            raise ValueError(f"unknown backend {backend!r} (loky or dask)")
+        with parallel_config(**config):
+            results = Parallel(n_jobs=n_jobs if backend != "dask" else -1, return_as=return_as,
+                               batch_size=1, pre_dispatch="2*n_jobs")(
+                delayed(run_batch)(b, study.histories) for b in batches)
+            for batch in results:
+                for row, hist in batch:
+                    row.update(rows_meta[row["run_id"]])
+                    rows.append(row)
+                    if row["status"] == "ok":
+                        outcome.ok += 1
+                    else:
+                        outcome.failed += 1
+                        if len(outcome.errors) < 5:
+                            outcome.errors.append(f"{row['run_id']}: {row['error']}")
+                    if hist is not None:
+                        hists.append(hist)
+                bar.update(len(batch))
+                if len(rows) >= FLUSH_ROWS or time.monotonic() - last_flush > FLUSH_SECONDS:
+                    flush()
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+    finally:
+        bar.close()
+        flush()
+        if client is not None:
+            client.close()
+        outcome.wall_s = time.perf_counter() - t_start
+        manifest.update(status="interrupted" if outcome.interrupted else "complete",
+                        ok=outcome.ok, failed=outcome.failed, skipped=outcome.skipped,
+                        wall_s=round(outcome.wall_s, 3), finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        store.write_manifest(manifest)
+    return outcome

@@ -1,0 +1,510 @@
+"""Study files: safe YAML loading, validation with file/line/field errors, grid expansion, hashing.
+
+A study is a base case plus an optional ``grid``.  Grid keys are dotted paths into the study
+(``solver.modes``, ``speed``, ``bridge.damping_ratio``, ``vehicle.mc``, ``irregularity.length``,
+or a whole sub-tree such as ``irregularity``); each value is a list, ``{linspace: [a, b, n]}``
+or ``{start: a, stop: b, step: h}`` (stop included when it lies on the step).  The special key
+``zip`` holds groups of axes varied together.  The runs are the Cartesian product of all axes.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .. import presets
+
+NUMBER = "number"
+INTEGER = "integer"
+STRING = "string"
+BOOL = "bool"
+LIST = "list"
+
+FREIGHT_KEYS = ("mc", "Jc", "kv", "cv", "mt", "Jt", "mw", "L1", "L2", "Lt")
+VEHICLE_KINDS = ("freight-car", "moving-force", "train", "hslm-a", "csv")
+IRREGULARITY_KINDS = ("smooth", "cosine-dip", "random", "profile-csv")
+
+#: Allowed keys and their types.  Nested dicts are sub-schemas.
+SCHEMA = {
+    "name": STRING,
+    "description": STRING,
+    "vehicle": {"preset": STRING, "kind": STRING, **{k: NUMBER for k in FREIGHT_KEYS},
+                "axles": LIST, "cars": LIST, "spacing": "number-or-list", "train": STRING,
+                "path": STRING, "count": INTEGER},
+    "bridge": {"preset": STRING, "span": NUMBER, "E": NUMBER, "I": NUMBER, "mass": NUMBER,
+               "damping_ratio": NUMBER, "damping_constant": NUMBER, "damping": STRING,
+               "type": STRING, "track": STRING},
+    "speed": NUMBER,
+    "acceleration": NUMBER,
+    "irregularity": {"kind": STRING, "depth": NUMBER, "length": NUMBER, "position": NUMBER,
+                     "spectrum": STRING, "class": INTEGER, "band": LIST, "components": INTEGER,
+                     "seed": INTEGER, "path": STRING},
+    "solver": {"method": STRING, "theta": NUMBER, "beta": NUMBER, "gamma": NUMBER, "dt": NUMBER,
+               "modes": INTEGER, "tail": NUMBER},
+    "gravity": NUMBER,
+    "histories": BOOL,
+    "seeds": INTEGER,
+    "grid": "grid",
+    "reference": {"table": STRING, "by": STRING},
+}
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+class StudyError(Exception):
+    """An invalid study: one line naming the file, line, field and problem."""
+
+    def __init__(self, path, field, message, line=None):
+        self.path, self.field, self.line, self.message = str(path), field, line, message
+        where = f"{self.path}:{line}" if line else self.path
+        super().__init__(f"{where}: {field}: {message}" if field else f"{where}: {message}")
+
+
+# --- loading ------------------------------------------------------------------------------
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that remembers the line of every mapping key (no object construction)."""
+
+
+def _scalar(node):
+    """Construct a scalar node with the safe constructor (no Python objects)."""
+    return yaml.safe_load(yaml.serialize(node))
+
+
+def _load_with_lines(text: str, path):
+    try:
+        node = yaml.compose(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark else None
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise StudyError(path, None, f"malformed YAML: {problem}", line) from None
+    lines: dict[str, int] = {}
+
+    def build(n, prefix):
+        if isinstance(n, yaml.MappingNode):
+            out = {}
+            for k, v in n.value:
+                key = str(_scalar(k))
+                p = f"{prefix}.{key}" if prefix else key
+                if key in out:
+                    raise StudyError(path, p, "duplicate key", k.start_mark.line + 1)
+                lines[p] = k.start_mark.line + 1
+                out[key] = build(v, p)
+            return out
+        if isinstance(n, yaml.SequenceNode):
+            return [build(v, f"{prefix}[{i}]") for i, v in enumerate(n.value)]
+        return _scalar(n)
+
+    if node is None:
+        raise StudyError(path, None, "empty study file")
+    data = build(node, "")
+    if not isinstance(data, dict):
+        raise StudyError(path, None, "a study must be a mapping of keys")
+    return data, lines
+
+
+# --- type checks --------------------------------------------------------------------------
+
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_type(kind, value, err, field):
+    if kind == NUMBER and not _is_number(value):
+        err(field, f"expected a number, got {value!r}")
+    if kind == NUMBER and not math.isfinite(value):
+        err(field, f"must be finite, got {value!r}")
+    if kind == INTEGER and not (_is_number(value) and float(value).is_integer()):
+        err(field, f"expected an integer, got {value!r}")
+    if kind == STRING and not isinstance(value, str):
+        err(field, f"expected a string, got {value!r}")
+    if kind == BOOL and not isinstance(value, bool):
+        err(field, f"expected true or false, got {value!r}")
+    if kind == LIST and not isinstance(value, list):
+        err(field, f"expected a list, got {value!r}")
+    if kind == "number-or-list" and not (_is_number(value) or (isinstance(value, list) and all(map(_is_number, value)))):
+        err(field, f"expected a number or a list of numbers, got {value!r}")
+
+
+def _unknown(key, allowed, err, field):
+    close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    err(field, f"unknown key{hint}")
+
+
+def _check_mapping(data, schema, err, prefix=""):
+    if not isinstance(data, dict):
+        err(prefix, f"expected a mapping, got {data!r}")
+    for key, value in data.items():
+        field = f"{prefix}.{key}" if prefix else key
+        if key not in schema:
+            _unknown(key, schema, err, field)
+        kind = schema[key]
+        if isinstance(kind, dict):
+            _check_mapping(value, kind, err, field)
+        elif kind != "grid":
+            _check_type(kind, value, err, field)
+
+
+def schema_at(path: str):
+    """The schema entry a dotted path names, or None."""
+    node = SCHEMA
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+# --- grid ---------------------------------------------------------------------------------
+
+def _axis_values(spec, err, field):
+    if isinstance(spec, list):
+        values = spec
+    elif isinstance(spec, dict) and "linspace" in spec:
+        ls = spec["linspace"]
+        if set(spec) != {"linspace"} or not (isinstance(ls, list) and len(ls) == 3 and all(map(_is_number, ls))):
+            err(field, "linspace takes [start, stop, count]")
+        if not float(ls[2]).is_integer() or ls[2] < 1:
+            err(field, f"linspace count must be a positive integer, got {ls[2]!r}")
+        values = [float(x) for x in np.linspace(ls[0], ls[1], int(ls[2]))]
+    elif isinstance(spec, dict) and {"start", "stop", "step"} <= set(spec):
+        if set(spec) != {"start", "stop", "step"} or not all(_is_number(spec[k]) for k in spec):
+            err(field, "a range takes numbers start, stop and step")
+        a, b, h = (float(spec[k]) for k in ("start", "stop", "step"))
+        if h == 0 or (b - a) / h < 0:
+            err(field, f"empty range: start {a:g}, stop {b:g}, step {h:g}")
+        count = int(math.floor((b - a) / h + 1e-9)) + 1
+        # endpoint included when it lies on the step (to 1e-9 of a step); values rounded to 12 digits
+        values = [float(round(a + i * h, 12)) for i in range(count)]
+    else:
+        err(field, "a grid axis is a list, {linspace: [a, b, n]} or {start, stop, step}")
+    if len(values) == 0:
+        err(field, "empty grid axis")
+    return values
+
+
+def grid_axes(grid, err):
+    """List of axes; each axis is (keys tuple, list of value tuples)."""
+    if grid is None:
+        return []
+    if not isinstance(grid, dict) or not grid:
+        err("grid", "expected a non-empty mapping of dotted keys to values")
+    axes = []
+    for key, spec in grid.items():
+        if key == "zip":
+            groups = spec if isinstance(spec, list) else [spec]
+            for gi, group in enumerate(groups):
+                if not isinstance(group, dict) or not group:
+                    err(f"grid.zip[{gi}]", "expected a mapping of dotted keys to equal-length axes")
+                cols = {k: _axis_values(v, err, f"grid.zip[{gi}].{k}") for k, v in group.items()}
+                lengths = {len(v) for v in cols.values()}
+                if len(lengths) != 1:
+                    err(f"grid.zip[{gi}]", f"zipped axes must have equal lengths, got {sorted(lengths)}")
+                keys = tuple(cols)
+                axes.append((keys, list(zip(*cols.values()))))
+        else:
+            axes.append(((key,), [(v,) for v in _axis_values(spec, err, f"grid.{key}")]))
+    for keys, _ in axes:
+        for k in keys:
+            if schema_at(k) is None or k in ("grid", "name", "description", "histories", "reference"):
+                parts = k.split(".")
+                parent = schema_at(".".join(parts[:-1])) if len(parts) > 1 else SCHEMA
+                close = difflib.get_close_matches(parts[-1], list(parent), n=1) if isinstance(parent, dict) else []
+                hint = f" (did you mean '{'.'.join(parts[:-1] + [close[0]])}'?)" if close else ""
+                err(f"grid.{k}", f"names no parameter of the study{hint}")
+    return axes
+
+
+def set_path(data: dict, path: str, value):
+    parts = path.split(".")
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = copy.deepcopy(value)
+
+
+# --- normalisation and hashing ------------------------------------------------------------
+
+def normalise(x):
+    """Canonical form for hashing: numbers as floats (1 == 1.0, 1e-3 == 0.001), sorted keys."""
+    if isinstance(x, bool) or x is None or isinstance(x, str):
+        return x
+    if _is_number(x) or isinstance(x, np.number):
+        return float(x)
+    if isinstance(x, dict):
+        return {k: normalise(x[k]) for k in sorted(x)}
+    if isinstance(x, (list, tuple)):
+        return [normalise(v) for v in x]
+    raise TypeError(f"cannot normalise {x!r}")
+
+
+def run_id(case: dict) -> str:
+    """Content hash (16 hex digits) of a resolved case."""
+    text = json.dumps(normalise(case), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# --- resolution: presets and defaults ------------------------------------------------------
+
+def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
+    spec = dict(spec)
+    if "preset" in spec:
+        name = spec.pop("preset")
+        if name not in presets.VEHICLE_PRESETS:
+            close = difflib.get_close_matches(str(name), list(presets.VEHICLE_PRESETS), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            err(f"{field}.preset", f"unknown vehicle preset {name!r}{hint}")
+        car = presets.VEHICLE_PRESETS[name]
+        base = {"kind": "freight-car", **{k: getattr(car, k) for k in FREIGHT_KEYS}}
+        if spec.get("kind", "freight-car") != "freight-car":
+            err(f"{field}.kind", "a preset is a freight car; drop 'kind' or the preset")
+        spec.pop("kind", None)
+        base.update(spec)
+        spec = base
+    kind = spec.get("kind", "freight-car")
+    if kind not in VEHICLE_KINDS:
+        close = difflib.get_close_matches(str(kind), VEHICLE_KINDS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err(f"{field}.kind", f"unknown vehicle kind {kind!r}{hint}")
+    spec["kind"] = kind
+    allowed = {"freight-car": set(FREIGHT_KEYS) | {"kind", "count"},
+               "moving-force": {"kind", "axles", "count"},
+               "train": {"kind", "cars", "spacing"},
+               "hslm-a": {"kind", "train"},
+               "csv": {"kind", "path"}}[kind]
+    for k in spec:
+        if k not in allowed:
+            _unknown(k, allowed, err, f"{field}.{k}")
+    if kind == "freight-car":
+        missing = [k for k in FREIGHT_KEYS if k not in spec]
+        if missing:
+            err(f"{field}.{missing[0]}", "missing (give all of mc, Jc, kv, cv, mt, Jt, mw, L1, L2, Lt or a preset)")
+    elif kind == "moving-force":
+        axles = spec.get("axles")
+        if not isinstance(axles, list) or not axles:
+            err(f"{field}.axles", "expected a non-empty list of {offset, load}")
+        for i, a in enumerate(axles):
+            if not isinstance(a, dict) or set(a) != {"offset", "load"} or not all(map(_is_number, a.values())):
+                err(f"{field}.axles[{i}]", "expected {offset: number, load: number}")
+    elif kind == "train":
+        cars = spec.get("cars")
+        if not isinstance(cars, list) or not cars:
+            err(f"{field}.cars", "expected a non-empty list of vehicles")
+        out = []
+        for i, c in enumerate(cars):
+            if not isinstance(c, dict):
+                err(f"{field}.cars[{i}]", "expected a vehicle mapping")
+            c = dict(c)
+            count = c.pop("count", 1)
+            if not (_is_number(count) and float(count).is_integer() and count >= 1):
+                err(f"{field}.cars[{i}].count", f"expected a positive integer, got {count!r}")
+            resolved = resolve_vehicle(c, err, f"{field}.cars[{i}]")
+            if resolved["kind"] == "train":
+                err(f"{field}.cars[{i}].kind", "a train cannot contain a train")
+            out.extend([resolved] * int(count))
+        spec["cars"] = out
+        if "spacing" not in spec:
+            err(f"{field}.spacing", "missing (gap from one vehicle's last axle to the next one's first) [m]")
+    elif kind == "hslm-a":
+        if not isinstance(spec.get("train"), str):
+            err(f"{field}.train", "expected the train name A1..A10")
+    elif kind == "csv":
+        if not isinstance(spec.get("path"), str):
+            err(f"{field}.path", "expected the path of a CSV of axle offsets and loads")
+    return spec
+
+
+def resolve_bridge(spec: dict, err) -> dict:
+    spec = dict(spec)
+    if "preset" in spec:
+        name = spec.pop("preset")
+        if name not in presets.BRIDGE_PRESETS:
+            close = difflib.get_close_matches(str(name), list(presets.BRIDGE_PRESETS), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            err("bridge.preset", f"unknown bridge preset {name!r}{hint}")
+        b = presets.BRIDGE_PRESETS[name]
+        base = {"span": b.span, "E": b.E, "I": b.I, "mass": b.mass, "damping_ratio": b.damping_ratio}
+        base.update(spec)
+        spec = base
+    for k in ("span", "E", "I", "mass"):
+        if k not in spec:
+            err(f"bridge.{k}", "missing")
+    spec.setdefault("damping_ratio", 0.0)
+    spec.setdefault("damping_constant", 0.0)
+    return spec
+
+
+def resolve_case(raw: dict, err) -> dict:
+    """A fully resolved case (presets expanded, defaults filled): what is hashed and run."""
+    if "vehicle" not in raw:
+        err("vehicle", "missing")
+    if "bridge" not in raw:
+        err("bridge", "missing")
+    if "speed" not in raw:
+        err("speed", "missing")
+    case = {
+        "vehicle": resolve_vehicle(raw["vehicle"], err),
+        "bridge": resolve_bridge(raw["bridge"], err),
+        "speed": raw["speed"],
+        "acceleration": raw.get("acceleration", 0.0),
+        "gravity": raw.get("gravity", 9.81),
+    }
+    irr = dict(raw.get("irregularity", {"kind": "smooth"}))
+    kind = irr.setdefault("kind", "smooth")
+    if kind not in IRREGULARITY_KINDS:
+        close = difflib.get_close_matches(str(kind), IRREGULARITY_KINDS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err("irregularity.kind", f"unknown irregularity kind {kind!r}{hint}")
+    allowed = {"smooth": {"kind"}, "cosine-dip": {"kind", "depth", "length", "position"},
+               "random": {"kind", "spectrum", "class", "band", "components", "seed"},
+               "profile-csv": {"kind", "path"}}[kind]
+    for k in irr:
+        if k not in allowed:
+            _unknown(k, allowed, err, f"irregularity.{k}")
+    if kind == "cosine-dip":
+        for k in ("depth", "length"):
+            if k not in irr:
+                err(f"irregularity.{k}", "missing")
+        irr.setdefault("position", case["bridge"]["span"] / 2)
+    case["irregularity"] = irr
+    solver = {"method": "wilson-theta", "dt": 0.005, "modes": 1, "theta": 1.4, "beta": 0.25,
+              "gamma": 0.5, "tail": 0.0}
+    solver.update(raw.get("solver", {}))
+    if solver["method"] not in ("wilson-theta", "newmark"):
+        close = difflib.get_close_matches(str(solver["method"]), ["wilson-theta", "newmark"], n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err("solver.method", f"unknown method {solver['method']!r}{hint}")
+    solver["modes"] = int(solver["modes"])
+    case["solver"] = solver
+    return case
+
+
+# --- the study ----------------------------------------------------------------------------
+
+@dataclass
+class Study:
+    path: Path
+    text: str
+    name: str
+    raw: dict
+    base: dict
+    axes: list
+    histories: bool
+    seeds: int
+    reference: dict | None
+
+    @property
+    def n_runs(self) -> int:
+        n = self.seeds
+        for _, values in self.axes:
+            n *= len(values)
+        return n
+
+    def grid_keys(self) -> list[str]:
+        keys = [k for ks, _ in self.axes for k in ks]
+        return keys + (["irregularity.seed"] if self.seeds > 1 else [])
+
+    def cases(self):
+        """Yield ``(run_id, grid_values, case)`` for every run, in grid order."""
+        value_lists = [values for _, values in self.axes]
+        keys = [ks for ks, _ in self.axes]
+        seed0 = self.raw.get("irregularity", {}).get("seed", 0) if isinstance(self.raw.get("irregularity"), dict) else 0
+        for combo in itertools.product(*value_lists):
+            raw = copy.deepcopy(self.raw)
+            gv = {}
+            for ks, vals in zip(keys, combo):
+                for k, v in zip(ks, vals):
+                    set_path(raw, k, v)
+                    gv[k] = v
+            case = resolve_case(raw, _raise_plain)
+            for s in range(self.seeds):
+                c = case
+                if self.seeds > 1:
+                    c = copy.deepcopy(case)
+                    c["irregularity"]["seed"] = int(seed0) + s
+                    gv = dict(gv, **{"irregularity.seed": int(seed0) + s})
+                yield run_id(c), dict(gv), c
+
+
+def _raise_plain(field, message):
+    raise ValueError(f"{field}: {message}")
+
+
+def load_study(path) -> Study:
+    """Parse and validate a study file; raise :class:`StudyError` before anything runs."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise StudyError(path, None, f"cannot read: {exc.strerror}") from None
+    data, lines = _load_with_lines(text, path)
+
+    def err(field, message):
+        line = None
+        f = field or ""
+        while f and line is None:
+            line = lines.get(f)
+            f = f.rsplit(".", 1)[0] if "." in f else ""
+        raise StudyError(path, field, message, line)
+
+    _check_mapping(data, SCHEMA, err)
+    name = data.get("name")
+    if name is None:
+        err("name", "missing")
+    if not NAME_RE.match(name) or ".." in name:
+        err("name", f"must be letters, digits, '.', '_' or '-' (no path), got {name!r}")
+    axes = grid_axes(data.get("grid"), err)
+    if "grid" in data and not axes:
+        err("grid", "empty grid")
+    raw = {k: v for k, v in data.items() if k not in ("name", "description", "grid", "histories", "reference", "seeds")}
+    seeds = int(data.get("seeds", 1))
+    if seeds < 1:
+        err("seeds", f"must be >= 1, got {seeds}")
+    if seeds > 1 and raw.get("irregularity", {}).get("kind") != "random":
+        err("seeds", "needs irregularity.kind: random")
+    base = resolve_case(raw, err)
+    validate_case(base, err)
+    # each grid value applied alone to the base case must build (combinations are checked at run time)
+    for keys, values in axes:
+        for vals in values:
+            r = copy.deepcopy(raw)
+            for k, v in zip(keys, vals):
+                kind = schema_at(k)
+                if not isinstance(kind, dict):
+                    _check_type(kind, v, err, f"grid.{k}")
+                set_path(r, k, v)
+            field_err = _grid_err(err, keys)
+            validate_case(resolve_case(r, field_err), field_err)
+    ref = data.get("reference")
+    return Study(path=path, text=text, name=name, raw=raw, base=base, axes=axes,
+                 histories=bool(data.get("histories", False)), seeds=seeds, reference=ref)
+
+
+def _grid_err(err, keys):
+    def e(field, message):
+        err(f"grid.{keys[0]}" if field not in keys else f"grid.{field}", f"{field}: {message}")
+    return e
+
+
+def validate_case(case: dict, err):
+    """Build the models of a case; turn their ``ValueError`` into a study error."""
+    from .build import build_models
+
+    try:
+        build_models(case)
+    except ValueError as exc:
+        msg = str(exc)
+        field = msg.split(" ", 1)[0] if " " in msg else None
+        err(field.rstrip(":") if field else None, msg.split(" ", 1)[1] if field else msg)

@@ -1,0 +1,135 @@
+"""Paper-style tables from stored results: metrics as rows, a swept parameter as columns."""
+
+from __future__ import annotations
+
+import csv
+import math
+from importlib import resources
+from pathlib import Path
+
+import pandas as pd
+
+from ..response import METRIC_UNITS, METRICS
+from .store import Store
+
+FORMATS = ("text", "markdown", "csv", "latex")
+
+
+def load_summary(study_dir, where: dict | None = None) -> pd.DataFrame:
+    store = Store(Path(study_dir))
+    df = store.read_summary()
+    if df.empty:
+        raise ValueError(f"{study_dir}: no stored results (run the study first)")
+    for k, v in (where or {}).items():
+        if k not in df.columns:
+            raise ValueError(f"--where: no column {k!r}")
+        col = df[k]
+        try:
+            df = df[(col.astype(float) - float(v)).abs() <= 1e-12 * max(1.0, abs(float(v)))]
+        except (TypeError, ValueError):
+            df = df[col.astype(str) == str(v)]
+    return df
+
+
+def column_label(value, row=None) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        kind = None if row is None else row.get("irregularity_kind")
+        return str(kind) if kind else "n/a"
+    if isinstance(value, float) and value.is_integer():
+        return f"{value:.1f}" if abs(value) < 1e6 else f"{value:g}"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def read_reference(name_or_path: str) -> dict:
+    """``{metric: {column label: value}}`` from a packaged table (``paper-table1``) or a CSV path."""
+    p = Path(name_or_path)
+    if not p.exists():
+        try:
+            text = resources.files("vbi_study").joinpath("data", f"{name_or_path}.csv").read_text()
+        except (FileNotFoundError, OSError):
+            raise ValueError(f"reference table {name_or_path!r} not found") from None
+    else:
+        text = p.read_text()
+    rows = [r for r in csv.reader(text.splitlines()) if r and not r[0].startswith("#")]
+    header = rows[0]
+    return {r[0]: {h: float(x) for h, x in zip(header[2:], r[2:])} for r in rows[1:]}
+
+
+def _match(label: str, ref_cols: dict):
+    if label in ref_cols:
+        return ref_cols[label]
+    try:
+        x = float(label)
+    except ValueError:
+        return None
+    for k, v in ref_cols.items():
+        try:
+            if abs(float(k) - x) <= 1e-9 * max(1.0, abs(x)):
+                return v
+        except ValueError:
+            continue
+    return None
+
+
+def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | None = None) -> pd.DataFrame:
+    """A DataFrame: rows (metric, source), columns = labels of ``by`` values."""
+    ok = df[df["status"] == "ok"]
+    if by not in ok.columns:
+        raise ValueError(f"--by: no column {by!r}; columns: {', '.join(sorted(ok.columns))}")
+    labels, series = [], []
+    order = ok.assign(_k=ok[by].astype(float) if pd.api.types.is_numeric_dtype(ok[by]) else ok[by])
+    order = order.sort_values("_k", na_position="last", kind="stable")
+    for _, row in order.iterrows():
+        label = column_label(row[by], row)
+        if label in labels:
+            raise ValueError(f"several runs share {by} = {label}; narrow them with --where KEY=VALUE")
+        labels.append(label)
+        series.append(row)
+    index, data = [], []
+    for m in metrics:
+        ours = [float(r[m]) for r in series]
+        index.append((m, "vbi-study"))
+        data.append(ours)
+        if reference and m in reference:
+            ref = [_match(lab, reference[m]) for lab in labels]
+            index.append((m, "reference"))
+            data.append([math.nan if v is None else v for v in ref])
+            index.append((m, "deviation %"))
+            data.append([math.nan if v is None else 100.0 * (o / v - 1.0) for o, v in zip(ours, ref)])
+    return pd.DataFrame(data, index=pd.MultiIndex.from_tuples(index, names=["metric", "source"]),
+                        columns=labels)
+
+
+def _fmt(x, source):
+    if isinstance(x, float) and math.isnan(x):
+        return "—"
+    if source == "deviation %":
+        return f"{x:+.2f}"
+    return f"{x:.4g}"
+
+
+def render(table: pd.DataFrame, fmt: str = "text", by: str = "") -> str:
+    if fmt not in FORMATS:
+        raise ValueError(f"--format must be one of {', '.join(FORMATS)}")
+    head = ["metric", "unit", "source"] + [f"{by}={c}" if by else str(c) for c in table.columns]
+    body = []
+    for (m, src), vals in table.iterrows():
+        body.append([m, METRIC_UNITS.get(m, ""), src] + [_fmt(v, src) for v in vals])
+    if fmt == "csv":
+        raw = [["metric", "unit", "source"] + list(table.columns)]
+        raw += [[m, METRIC_UNITS.get(m, ""), src] + [repr(float(v)) for v in vals] for (m, src), vals in table.iterrows()]
+        return "\n".join(",".join(r) for r in raw) + "\n"
+    if fmt == "markdown":
+        lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * len(table.columns)) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines) + "\n"
+    if fmt == "latex":
+        esc = lambda s: s.replace("_", r"\_").replace("%", r"\%")  # noqa: E731
+        lines = [r"\begin{tabular}{lll" + "r" * len(table.columns) + "}", r"\hline",
+                 " & ".join(esc(h) for h in head) + r" \\", r"\hline"]
+        lines += [" & ".join(esc(c) for c in r) + r" \\" for r in body]
+        lines += [r"\hline", r"\end{tabular}"]
+        return "\n".join(lines) + "\n"
+    widths = [max(len(r[i]) for r in [head] + body) for i in range(len(head))]
+    fmt_row = lambda r: "  ".join(c.ljust(w) if i < 3 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    return "\n".join([fmt_row(head), "  ".join("-" * w for w in widths)] + [fmt_row(r) for r in body]) + "\n"
