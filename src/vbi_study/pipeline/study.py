@@ -92,6 +92,9 @@ def _load_with_lines(text: str, path):
     lines: dict[str, int] = {}
 
     def build(n, prefix):
+        if not n.tag.startswith("tag:yaml.org,2002:") or "python" in n.tag:
+            raise StudyError(path, prefix or None, f"unsupported YAML tag {n.tag!r} (studies are plain data)",
+                             n.start_mark.line + 1)
         if isinstance(n, yaml.MappingNode):
             out = {}
             for k, v in n.value:
@@ -108,7 +111,12 @@ def _load_with_lines(text: str, path):
 
     if node is None:
         raise StudyError(path, None, "empty study file")
-    data = build(node, "")
+    try:
+        data = build(node, "")
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise StudyError(path, None, f"malformed YAML: {getattr(exc, 'problem', None) or exc}",
+                         mark.line + 1 if mark else None) from None
     if not isinstance(data, dict):
         raise StudyError(path, None, "a study must be a mapping of keys")
     return data, lines
