@@ -10,8 +10,11 @@ come only from the axles that are on the span.  Each step therefore
 4. solves the remaining ``n x n`` modal system by Gaussian elimination with partial pivoting.
 
 This is algebraically the same computation as :mod:`vbi_study.reference` (full matrices,
-``numpy.linalg.solve``); the tests hold the two to 1e-9.  No allocation happens inside the
-step loop.
+``numpy.linalg.solve``); the tests hold the two to 1e-9.
+
+The step loop (:func:`_march`) is one function on purpose: it allocates nothing, holds no
+reference counts (``_nrt=False``) and calls nothing but the small dense solver, because passing
+some thirty arrays to helper functions at every step cost more than the arithmetic.
 """
 
 from __future__ import annotations
@@ -20,38 +23,11 @@ import numpy as np
 from numba import njit
 
 WILSON, NEWMARK = 0, 1
+#: LLVM fast-math flags that keep IEEE inf/NaN semantics (peaks start at -inf)
+FAST = {"contract", "reassoc", "arcp", "nsz"}
 
 
-@njit(cache=True)
-def _shapes(x, kw, phi, dphi):
-    """phi_j = sin(k_j x), dphi_j = k_j cos(k_j x) for k_j = j k_1 by angle addition."""
-    th = kw[0] * x
-    s1 = np.sin(th)
-    c1 = np.cos(th)
-    s = s1
-    c = c1
-    for j in range(kw.shape[0]):
-        phi[j] = s
-        dphi[j] = kw[j] * c
-        s, c = s * c1 + c * s1, c * c1 - s * s1
-
-
-@njit(cache=True)
-def _positions(t, v0, acc, offs, L, kw, act, phi, dphi):
-    s = v0 * t + 0.5 * acc * t * t
-    for a in range(offs.shape[0]):
-        x = s - offs[a]
-        if 0.0 <= x <= L:
-            act[a] = True
-            _shapes(x, kw, phi[a], dphi[a])
-        else:
-            act[a] = False
-            phi[a, :] = 0.0
-            dphi[a, :] = 0.0
-    return v0 + acc * t
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
 def _solve_dense(E, b):
     """Solve E x = b in place (b becomes x) by Gaussian elimination with partial pivoting."""
     n = b.shape[0]
@@ -80,290 +56,453 @@ def _solve_dense(E, b):
         b[k] = s / E[k, k]
 
 
-@njit(cache=True)
-def _rhs(out, p, q, v, acc, act, phi, dphi, r, r1, r2, P, Mw, Cs, Ks, pptr, pidx,
-         adof, KG2, CG2, Mb, Cb, Mv2, Cv2, cdof, wp, wq, wq1):
-    """out = F(t) + M(t) p + C(t) q."""
-    n = Mb.shape[0]
-    nd = out.shape[0] - n
-    na = P.shape[0]
-    out[:] = 0.0
-    for c in range(cdof.shape[0]):
-        d = cdof[c]
-        for i in range(2):
-            for j in range(2):
-                out[d + i] += Mv2[c, i, j] * p[d + j] + Cv2[c, i, j] * q[d + j]
-    for j in range(n):
-        out[nd + j] = Mb[j] * p[nd + j] + Cb[j] * q[nd + j]
-    for a in range(na):
-        d = adof[a]
-        if d >= 0:
-            out[d] += KG2[a, 0] * r[a] + v * CG2[a, 0] * r1[a]
-            out[d + 1] += KG2[a, 1] * r[a] + v * CG2[a, 1] * r1[a]
-        if act[a]:
-            sp = 0.0
-            sq = 0.0
-            sq1 = 0.0
-            for j in range(n):
-                sp += phi[a, j] * p[nd + j]
-                sq += phi[a, j] * q[nd + j]
-                sq1 += dphi[a, j] * q[nd + j]
-            wp[a] = sp
-            wq[a] = sq
-            wq1[a] = sq1
-    for a in range(na):
-        if not act[a]:
-            continue
-        d = adof[a]
-        s = P[a]
-        for k in range(pptr[a], pptr[a + 1]):
-            b = pidx[k]
-            s -= Ks[a, b] * r[b] + v * Cs[a, b] * r1[b] + Mw[a, b] * (v * v * r2[b] + acc * r1[b])
-            if act[b]:
-                s += Mw[a, b] * wp[b] + Cs[a, b] * wq[b] + 2.0 * v * Mw[a, b] * wq1[b]
-        if d >= 0:
-            out[d] -= CG2[a, 0] * wq[a]
-            out[d + 1] -= CG2[a, 1] * wq[a]
-            s -= CG2[a, 0] * q[d] + CG2[a, 1] * q[d + 1]
-        for j in range(n):
-            out[nd + j] += s * phi[a, j]
-
-
-@njit(cache=True)
-def _effective_solve(x, R, cm, cc, ck, v, acc, kw, act, phi, dphi, Mw, Cs, Ks, pptr, pidx,
-                     adof, KG2, CG2, Mb, Cb, Kb, Mv2, Cv2, Kv2, cdof, acar,
-                     E, Bv, Bm, U, Rm):
-    """Solve (ck K + cm M + cc C) x = R at the current axle positions."""
-    n = Mb.shape[0]
-    nd = R.shape[0] - n
-    na = adof.shape[0]
-    E[:, :] = 0.0
-    for j in range(n):
-        E[j, j] = ck * Kb[j] + cm * Mb[j] + cc * Cb[j]
-    ncar = cdof.shape[0]
-    for c in range(ncar):
-        acar[c] = False
-    for a in range(na):
-        if not act[a]:
-            continue
-        U[:] = 0.0
-        for k in range(pptr[a], pptr[a + 1]):
-            b = pidx[k]
-            if not act[b]:
-                continue
-            m = Mw[a, b]
-            c0 = cm * m + cc * Cs[a, b] + ck * Ks[a, b]
-            c1 = 2.0 * cc * v * m + ck * (v * Cs[a, b] + acc * m)
-            c2 = ck * v * v * m
-            for j in range(n):
-                U[j] += (c0 - c2 * kw[j] * kw[j]) * phi[b, j] + c1 * dphi[b, j]
-        for i in range(n):
-            pa = phi[a, i]
-            if pa != 0.0:
-                for j in range(n):
-                    E[i, j] += pa * U[j]
-        d = adof[a]
-        if d >= 0:
-            c = d // 2  # car DOFs are stored pairwise from 0
-            if not acar[c]:
-                acar[c] = True
-                Bv[d, :] = 0.0
-                Bv[d + 1, :] = 0.0
-                Bm[:, d] = 0.0
-                Bm[:, d + 1] = 0.0
-            for i in range(2):
-                g = ck * KG2[a, i] + cc * CG2[a, i]
-                h = ck * v * CG2[a, i]
-                for j in range(n):
-                    Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
-                    Bm[j, d + i] -= phi[a, j] * g
-    for j in range(n):
-        Rm[j] = R[nd + j]
-    # static condensation of each car's 2x2 block
-    for c in range(ncar):
-        d = cdof[c]
-        d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
-        d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
-        d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
-        d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
-        det = d00 * d11 - d01 * d10
-        i00 = d11 / det
-        i01 = -d01 / det
-        i10 = -d10 / det
-        i11 = d00 / det
-        if acar[c]:
-            r0 = R[d]
-            r1 = R[d + 1]
-            # G = Di @ Bv (2 x n), stored back in Bv rows
-            for j in range(n):
-                b0 = Bv[d, j]
-                b1 = Bv[d + 1, j]
-                Bv[d, j] = i00 * b0 + i01 * b1
-                Bv[d + 1, j] = i10 * b0 + i11 * b1
-            y0 = i00 * r0 + i01 * r1
-            y1 = i10 * r0 + i11 * r1
-            for i in range(n):
-                m0 = Bm[i, d]
-                m1 = Bm[i, d + 1]
-                if m0 != 0.0 or m1 != 0.0:
-                    Rm[i] -= m0 * y0 + m1 * y1
-                    for j in range(n):
-                        E[i, j] -= m0 * Bv[d, j] + m1 * Bv[d + 1, j]
-    _solve_dense(E, Rm)
-    for j in range(n):
-        x[nd + j] = Rm[j]
-    for c in range(ncar):
-        d = cdof[c]
-        if acar[c]:
-            # x_v = Di (R_v - Bv x_m) = y - (Di Bv) x_m
-            d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
-            d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
-            d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
-            d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
-            det = d00 * d11 - d01 * d10
-            y0 = (d11 * R[d] - d01 * R[d + 1]) / det
-            y1 = (-d10 * R[d] + d00 * R[d + 1]) / det
-            for j in range(n):
-                y0 -= Bv[d, j] * Rm[j]
-                y1 -= Bv[d + 1, j] * Rm[j]
-            x[d] = y0
-            x[d + 1] = y1
-        else:
-            d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
-            d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
-            d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
-            d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
-            det = d00 * d11 - d01 * d10
-            x[d] = (d11 * R[d] - d01 * R[d + 1]) / det
-            x[d + 1] = (-d10 * R[d] + d00 * R[d + 1]) / det
-
-
-@njit(cache=True)
-def _contact(Qrow, u, ud, udd, v, acc, kw, act, phi, dphi, r, r1, r2, P, Mw, Cs, Ks,
-             pptr, pidx, adof, KG2, CG2, w, wd, wdd):
-    """Wheel-rail contact forces (downward on the rail) at every axle, static load included."""
-    n = kw.shape[0]
-    na = P.shape[0]
-    nd = u.shape[0] - n
-    for b in range(na):
-        s0 = r[b]
-        s1 = v * r1[b]
-        s2 = v * v * r2[b] + acc * r1[b]
-        if act[b]:
-            for j in range(n):
-                A = u[nd + j]
-                Ad = ud[nd + j]
-                s0 += phi[b, j] * A
-                s1 += phi[b, j] * Ad + v * dphi[b, j] * A
-                s2 += phi[b, j] * udd[nd + j] + 2.0 * v * dphi[b, j] * Ad \
-                    + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * A
-        w[b] = s0
-        wd[b] = s1
-        wdd[b] = s2
-    for a in range(na):
-        s = P[a]
-        for k in range(pptr[a], pptr[a + 1]):
-            b = pidx[k]
-            s -= Mw[a, b] * wdd[b] + Ks[a, b] * w[b] + Cs[a, b] * wd[b]
-        d = adof[a]
-        if d >= 0:
-            s += KG2[a, 0] * u[d] + KG2[a, 1] * u[d + 1] + CG2[a, 0] * ud[d] + CG2[a, 1] * ud[d + 1]
-        Qrow[a] = s
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
-              pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, rr_e, rr_o, has_r,
-              U, V, Acc, Q):
+              pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
+              record, U, V, Acc, Q, t_cross, a1, EI, peaks):
     """March ``nsteps`` steps of Wilson-theta (method 0, p1 = theta) or Newmark (method 1,
-    p1 = beta, p2 = gamma) from rest; fill U, V, Acc (nsteps+1, N) and Q (nsteps+1, na)."""
+    p1 = beta, p2 = gamma) from rest.
+
+    ``record``: fill U, V, Acc (nsteps+1, N) and Q (nsteps+1, na); otherwise they are two-row
+    ring buffers and, with Wilson-theta, only the contact force of axle ``a1`` is computed.  Either way ``peaks`` (7,) receives the standard metrics over the crossing
+    window ``t <= t_cross`` (car metrics of the first car, contact force of axle ``a1``; NaN
+    where there is no car)."""
     n = kw.shape[0]
     N = U.shape[1]
     na = offs.shape[0]
     ncar = cdof.shape[0]
     nd = N - n
-    phi = np.zeros((na, n))
-    dphi = np.zeros((na, n))
+    kmax = na + 2 * ncar
+    work = np.zeros(n * (2 * kmax + n + 3 + 2 * max(nd, 1) + 2 * na) + kmax * (kmax + 1)
+                    + 4 * N + 11 * na)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
-    E = np.zeros((n, n))
-    Bv = np.zeros((max(nd, 1), n))
-    Bm = np.zeros((n, max(nd, 1)))
-    Uw = np.zeros(n)
-    Rm = np.zeros(n)
-    R = np.zeros(N)
-    x = np.zeros(N)
-    p = np.zeros(N)
-    q = np.zeros(N)
-    wp = np.zeros(na)
-    wq = np.zeros(na)
-    wq1 = np.zeros(na)
-    w0 = np.zeros(na)
-    w1 = np.zeros(na)
-    w2 = np.zeros(na)
+    _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
+           pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
+           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, act, acar)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
+def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
+           pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
+           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, act, acar):
+    """The step loop of :func:`integrate`; every work array is a view of ``work``.
+
+    Each pass of the loop over ``phase`` handles one time level: phase 0 the initial
+    acceleration (t = 0), phase 1 the equilibrium level ``t + tau`` (solve), phase 2 the output
+    level ``t + dt`` (contact forces and peaks; for Newmark it coincides with phase 1)."""
+    n = kw.shape[0]
+    N = U.shape[1]
+    na = offs.shape[0]
+    ncar = cdof.shape[0]
+    nd = N - n
+    kmax = na + 2 * ncar
+    o = 0
+    phi = work[o:o + na * n].reshape((na, n)); o += na * n
+    dphi = work[o:o + na * n].reshape((na, n)); o += na * n
+    Bv = work[o:o + max(nd, 1) * n].reshape((max(nd, 1), n)); o += max(nd, 1) * n
+    Bm = work[o:o + n * max(nd, 1)].reshape((n, max(nd, 1))); o += n * max(nd, 1)
+    Pf = work[o:o + n * kmax].reshape((n, kmax)); o += n * kmax
+    Qf = work[o:o + n * kmax].reshape((n, kmax)); o += n * kmax
+    E = work[o:o + n * n].reshape((n, n)); o += n * n
+    S = work[o:o + kmax * kmax].reshape((kmax, kmax)); o += kmax * kmax
+    Dg = work[o:o + n]; o += n
+    Rm = work[o:o + n]; o += n
+    mid = work[o:o + n]; o += n
+    yk = work[o:o + kmax]; o += kmax
+    R = work[o:o + N]; o += N
+    x = work[o:o + N]; o += N
+    p = work[o:o + N]; o += N
+    q = work[o:o + N]; o += N
+    wp = work[o:o + na]; o += na
+    wq = work[o:o + na]; o += na
+    wq1 = work[o:o + na]; o += na
+    w0 = work[o:o + na]; o += na
+    w1 = work[o:o + na]; o += na
+    w2 = work[o:o + na]; o += na
+    r = work[o:o + na]; o += na
+    r1 = work[o:o + na]; o += na
+    r2 = work[o:o + na]; o += na
+    so = work[o:o + na]; o += na
+    co = work[o:o + na]; o += na
+    for a in range(na):
+        so[a] = np.sin(kw[0] * offs[a])
+        co[a] = np.cos(kw[0] * offs[a])
+    for j in range(n):
+        mid[j] = np.sin(kw[j] * 0.5 * L)
+    for i in range(7):
+        peaks[i] = -np.inf
+    if ncar == 0:
+        for i in range(4):
+            peaks[i] = np.nan
+    t_end = t_cross * (1.0 + 1e-12)
 
     if method == WILSON:
         th = p1
         tau = th * dt
         a0 = 6.0 / (tau * tau)
-        a1 = 3.0 / tau
-        a2 = 2.0 * a1
-        a3 = 0.5 * tau
-        cp2, cp3 = a2, 2.0
-        cq2, cq3 = 2.0, a3
+        a1c = 3.0 / tau
+        cp2, cp3 = 2.0 * a1c, 2.0
+        cq2, cq3 = 2.0, 0.5 * tau
+        gamma = 0.5
+        a2 = 0.0
+        a3 = 0.0
     else:
         beta, gamma = p1, p2
+        th = 1.0
         tau = dt
         a0 = 1.0 / (beta * dt * dt)
-        a1 = gamma / (beta * dt)
+        a1c = gamma / (beta * dt)
         a2 = 1.0 / (beta * dt)
         a3 = 0.5 / beta - 1.0
         cp2, cp3 = a2, a3
         cq2, cq3 = gamma / beta - 1.0, 0.5 * dt * (gamma / beta - 2.0)
 
-    # initial state: rest, static equilibrium; acceleration from M(0) a = F(0)
-    v = _positions(0.0, v0, acc, offs, L, kw, act, phi, dphi)
-    ro = 0
-    _rhs(R, p, q, v, acc, act, phi, dphi, rr_o[ro, 0], rr_o[ro, 1], rr_o[ro, 2], P, Mw, Cs, Ks,
-         pptr, pidx, adof, KG2, CG2, Mb, Cb, Mv2, Cv2, cdof, wp, wq, wq1)
-    _effective_solve(x, R, 1.0, 0.0, 0.0, v, acc, kw, act, phi, dphi, Mw, Cs, Ks, pptr, pidx,
-                     adof, KG2, CG2, Mb, Cb, Kb, Mv2, Cv2, Kv2, cdof, acar, E, Bv, Bm, Uw, Rm)
-    for i in range(N):
-        U[0, i] = 0.0
-        V[0, i] = 0.0
-        Acc[0, i] = x[i]
-    _contact(Q[0], U[0], V[0], Acc[0], v, acc, kw, act, phi, dphi, rr_o[ro, 0], rr_o[ro, 1],
-             rr_o[ro, 2], P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, w0, w1, w2)
-
-    for k in range(nsteps):
-        t = k * dt
-        te = t + tau
-        ve = _positions(te, v0, acc, offs, L, kw, act, phi, dphi)
-        re = k if has_r else 0
-        for i in range(N):
-            p[i] = a0 * U[k, i] + cp2 * V[k, i] + cp3 * Acc[k, i]
-            q[i] = a1 * U[k, i] + cq2 * V[k, i] + cq3 * Acc[k, i]
-        _rhs(R, p, q, ve, acc, act, phi, dphi, rr_e[re, 0], rr_e[re, 1], rr_e[re, 2], P, Mw,
-             Cs, Ks, pptr, pidx, adof, KG2, CG2, Mb, Cb, Mv2, Cv2, cdof, wp, wq, wq1)
-        _effective_solve(x, R, a0, a1, 1.0, ve, acc, kw, act, phi, dphi, Mw, Cs, Ks, pptr,
-                         pidx, adof, KG2, CG2, Mb, Cb, Kb, Mv2, Cv2, Kv2, cdof, acar, E, Bv,
-                         Bm, Uw, Rm)
-        if method == WILSON:
-            for i in range(N):
-                an = (6.0 / (th * tau * tau)) * (x[i] - U[k, i]) - (6.0 / (th * tau)) * V[k, i] \
-                    + (1.0 - 3.0 / th) * Acc[k, i]
-                Acc[k + 1, i] = an
-                V[k + 1, i] = V[k, i] + 0.5 * dt * (an + Acc[k, i])
-                U[k + 1, i] = U[k, i] + dt * V[k, i] + dt * dt / 6.0 * (an + 2.0 * Acc[k, i])
-            vo = _positions(t + dt, v0, acc, offs, L, kw, act, phi, dphi)
+    k = -1  # step index; -1 is the initial state
+    i1 = 0
+    while k < nsteps:
+        # ---------------- time levels of this pass ----------------------------------------
+        if k < 0:
+            levels = 1  # t = 0: initial acceleration, then outputs at the same level
         else:
-            for i in range(N):
-                an = a0 * (x[i] - U[k, i]) - a2 * V[k, i] - a3 * Acc[k, i]
-                U[k + 1, i] = x[i]
-                Acc[k + 1, i] = an
-                V[k + 1, i] = V[k, i] + dt * ((1.0 - gamma) * Acc[k, i] + gamma * an)
-            vo = ve
-        ro = k + 1 if has_r else 0
-        _contact(Q[k + 1], U[k + 1], V[k + 1], Acc[k + 1], vo, acc, kw, act, phi, dphi,
-                 rr_o[ro, 0], rr_o[ro, 1], rr_o[ro, 2], P, Mw, Cs, Ks, pptr, pidx, adof, KG2,
-                 CG2, w0, w1, w2)
+            levels = 1 if method == NEWMARK else 2
+        i0 = (k if record else k & 1) if k >= 0 else 0
+        i1 = (k + 1 if record else (k + 1) & 1) if k >= 0 else 0
+        t = k * dt if k >= 0 else 0.0
+        for level in range(levels):
+            if k < 0:
+                te = 0.0
+                row = 0
+                rr = rr_o
+            elif level == 0:
+                te = t + tau
+                row = k
+                rr = rr_e
+            else:
+                te = t + dt
+                row = k + 1
+                rr = rr_o
+            # Only the output level of Wilson's peaks-only mode is partial: there the contact
+            # force is needed at wheelset a1 alone, so only its bogie's axles are evaluated.
+            full = record or k < 0 or level == 0
+            if not full and ncar == 0:
+                lo, hi = 0, 0
+            elif full:
+                lo, hi = 0, na
+            else:
+                lo, hi = pptr[a1], pptr[a1 + 1]
+            # ---- axle positions, mode shapes (angle addition from one sin/cos pair) -----
+            s = v0 * te + 0.5 * acc * te * te
+            v = v0 + acc * te
+            ss = np.sin(kw[0] * s)
+            cs = np.cos(kw[0] * s)
+            for ia in range(lo, hi):
+                a = ia if full else pidx[ia]
+                xa = s - offs[a]
+                if 0.0 <= xa <= L:
+                    act[a] = True
+                    s1 = ss * co[a] - cs * so[a]
+                    c1 = cs * co[a] + ss * so[a]
+                    sj = s1
+                    cj = c1
+                    for j in range(n):
+                        phi[a, j] = sj
+                        dphi[a, j] = kw[j] * cj
+                        sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
+                else:
+                    act[a] = False
+                    for j in range(n):
+                        phi[a, j] = 0.0
+                        dphi[a, j] = 0.0
+            # ---- surface r, r', r'' under every axle ------------------------------------
+            if irr_kind == 2:
+                for ia in range(lo, hi):
+                    a = ia if full else pidx[ia]
+                    r[a] = rr[row, 0, a]
+                    r1[a] = rr[row, 1, a]
+                    r2[a] = rr[row, 2, a]
+            else:
+                for ia in range(lo, hi):
+                    a = ia if full else pidx[ia]
+                    r[a] = 0.0
+                    r1[a] = 0.0
+                    r2[a] = 0.0
+                if irr_kind == 1:
+                    depth, la, xc = irr_par[0], irr_par[1], irr_par[2]
+                    kd = 2.0 * np.pi / la
+                    for ia in range(lo, hi):
+                        a = ia if full else pidx[ia]
+                        xi = s - offs[a] - (xc - 0.5 * la)
+                        if 0.0 <= xi <= la:
+                            cx = np.cos(kd * xi)
+                            r[a] = 0.5 * depth * (1.0 - cx)
+                            r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
+                            r2[a] = 0.5 * depth * kd * kd * cx
+            if k < 0 or level == 0:
+                # ---- solve (ck K + cm M + cc C) x = F + M p + C q at te ------------------
+                if k < 0:
+                    cm, cc, ck = 1.0, 0.0, 0.0
+                    for i in range(N):
+                        p[i] = 0.0
+                        q[i] = 0.0
+                else:
+                    cm, cc, ck = a0, a1c, 1.0
+                    for i in range(N):
+                        p[i] = a0 * U[i0, i] + cp2 * V[i0, i] + cp3 * Acc[i0, i]
+                        q[i] = a1c * U[i0, i] + cq2 * V[i0, i] + cq3 * Acc[i0, i]
+                # right-hand side R = F(t) + M(t) p + C(t) q
+                for i in range(N):
+                    R[i] = 0.0
+                for c in range(ncar):
+                    d = cdof[c]
+                    for i in range(2):
+                        for j in range(2):
+                            R[d + i] += Mv2[c, i, j] * p[d + j] + Cv2[c, i, j] * q[d + j]
+                for j in range(n):
+                    R[nd + j] = Mb[j] * p[nd + j] + Cb[j] * q[nd + j]
+                for a in range(na):
+                    d = adof[a]
+                    if d >= 0:
+                        R[d] += KG2[a, 0] * r[a] + v * CG2[a, 0] * r1[a]
+                        R[d + 1] += KG2[a, 1] * r[a] + v * CG2[a, 1] * r1[a]
+                    if act[a]:
+                        sp = 0.0
+                        sq = 0.0
+                        sq1 = 0.0
+                        for j in range(n):
+                            sp += phi[a, j] * p[nd + j]
+                            sq += phi[a, j] * q[nd + j]
+                            sq1 += dphi[a, j] * q[nd + j]
+                        wp[a] = sp
+                        wq[a] = sq
+                        wq1[a] = sq1
+                for a in range(na):
+                    if not act[a]:
+                        continue
+                    d = adof[a]
+                    f = P[a]
+                    for kk in range(pptr[a], pptr[a + 1]):
+                        b = pidx[kk]
+                        f -= Ks[a, b] * r[b] + v * Cs[a, b] * r1[b] + Mw[a, b] * (v * v * r2[b] + acc * r1[b])
+                        if act[b]:
+                            f += Mw[a, b] * wp[b] + Cs[a, b] * wq[b] + 2.0 * v * Mw[a, b] * wq1[b]
+                    if d >= 0:
+                        R[d] -= CG2[a, 0] * wq[a]
+                        R[d + 1] -= CG2[a, 1] * wq[a]
+                        f -= CG2[a, 0] * q[d] + CG2[a, 1] * q[d + 1]
+                    for j in range(n):
+                        R[nd + j] += f * phi[a, j]
+                # effective modal block diag(Dg) + Pf Qf^T: rank 1 per axle, 2 per car
+                for j in range(n):
+                    Dg[j] = ck * Kb[j] + cm * Mb[j] + cc * Cb[j]
+                    Rm[j] = R[nd + j]
+                for c in range(ncar):
+                    acar[c] = False
+                kr = 0
+                for a in range(na):
+                    if not act[a]:
+                        continue
+                    for j in range(n):
+                        Pf[j, kr] = phi[a, j]
+                        Qf[j, kr] = 0.0
+                    for kk in range(pptr[a], pptr[a + 1]):
+                        b = pidx[kk]
+                        if not act[b]:
+                            continue
+                        m = Mw[a, b]
+                        c0 = cm * m + cc * Cs[a, b] + ck * Ks[a, b]
+                        c1_ = 2.0 * cc * v * m + ck * (v * Cs[a, b] + acc * m)
+                        c2 = ck * v * v * m
+                        for j in range(n):
+                            Qf[j, kr] += (c0 - c2 * kw[j] * kw[j]) * phi[b, j] + c1_ * dphi[b, j]
+                    kr += 1
+                    d = adof[a]
+                    if d >= 0:
+                        c = d // 2  # car DOFs are stored pairwise from 0
+                        if not acar[c]:
+                            acar[c] = True
+                            for j in range(n):
+                                Bv[d, j] = 0.0
+                                Bv[d + 1, j] = 0.0
+                                Bm[j, d] = 0.0
+                                Bm[j, d + 1] = 0.0
+                        for i in range(2):
+                            g = ck * KG2[a, i] + cc * CG2[a, i]
+                            h = ck * v * CG2[a, i]
+                            for j in range(n):
+                                Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
+                                Bm[j, d + i] -= phi[a, j] * g
+                # static condensation of each car's 2x2 block: E -= Bm Di Bv, Rm -= Bm Di Rv
+                for c in range(ncar):
+                    d = cdof[c]
+                    d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
+                    d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
+                    d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
+                    d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
+                    det = d00 * d11 - d01 * d10
+                    i00 = d11 / det
+                    i01 = -d01 / det
+                    i10 = -d10 / det
+                    i11 = d00 / det
+                    y0 = i00 * R[d] + i01 * R[d + 1]
+                    y1 = i10 * R[d] + i11 * R[d + 1]
+                    x[d] = y0
+                    x[d + 1] = y1
+                    if acar[c]:
+                        for j in range(n):
+                            b0 = Bv[d, j]
+                            b1 = Bv[d + 1, j]
+                            Bv[d, j] = i00 * b0 + i01 * b1  # Bv <- Di Bv
+                            Bv[d + 1, j] = i10 * b0 + i11 * b1
+                            Pf[j, kr] = Bm[j, d]
+                            Pf[j, kr + 1] = Bm[j, d + 1]
+                            Qf[j, kr] = -Bv[d, j]
+                            Qf[j, kr + 1] = -Bv[d + 1, j]
+                            Rm[j] -= Bm[j, d] * y0 + Bm[j, d + 1] * y1
+                        kr += 2
+                if kr < n:
+                    # Woodbury: (D + P Q^T)^-1 b = D^-1 b - D^-1 P (I + Q^T D^-1 P)^-1 Q^T D^-1 b
+                    for j in range(n):
+                        Rm[j] /= Dg[j]
+                        for l in range(kr):
+                            Pf[j, l] /= Dg[j]
+                    for l in range(kr):
+                        acc_ = 0.0
+                        for j in range(n):
+                            acc_ += Qf[j, l] * Rm[j]
+                        yk[l] = acc_
+                        for m2 in range(kr):
+                            acc_ = 0.0
+                            for j in range(n):
+                                acc_ += Qf[j, l] * Pf[j, m2]
+                            S[l, m2] = acc_
+                        S[l, l] += 1.0
+                    _solve_dense(S[:kr, :kr], yk[:kr])
+                    for j in range(n):
+                        acc_ = Rm[j]
+                        for l in range(kr):
+                            acc_ -= Pf[j, l] * yk[l]
+                        Rm[j] = acc_
+                else:
+                    for i in range(n):
+                        for j in range(n):
+                            acc_ = 0.0
+                            for l in range(kr):
+                                acc_ += Pf[i, l] * Qf[j, l]
+                            E[i, j] = acc_
+                        E[i, i] += Dg[i]
+                    _solve_dense(E, Rm)
+                for j in range(n):
+                    x[nd + j] = Rm[j]
+                for c in range(ncar):
+                    d = cdof[c]
+                    if acar[c]:
+                        y0 = x[d]  # x_v = Di R_v - (Di Bv) x_m
+                        y1 = x[d + 1]
+                        for j in range(n):
+                            y0 -= Bv[d, j] * Rm[j]
+                            y1 -= Bv[d + 1, j] * Rm[j]
+                        x[d] = y0
+                        x[d + 1] = y1
+                # ---- update the state to the output level ----------------------------------
+                if k < 0:
+                    for i in range(N):
+                        U[0, i] = 0.0
+                        V[0, i] = 0.0
+                        Acc[0, i] = x[i]
+                elif method == WILSON:
+                    for i in range(N):
+                        an = (6.0 / (th * tau * tau)) * (x[i] - U[i0, i]) - (6.0 / (th * tau)) * V[i0, i] \
+                            + (1.0 - 3.0 / th) * Acc[i0, i]
+                        U[i1, i] = U[i0, i] + dt * V[i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[i0, i])
+                        V[i1, i] = V[i0, i] + 0.5 * dt * (an + Acc[i0, i])
+                        Acc[i1, i] = an
+                else:
+                    for i in range(N):
+                        an = a0 * (x[i] - U[i0, i]) - a2 * V[i0, i] - a3 * Acc[i0, i]
+                        V[i1, i] = V[i0, i] + dt * ((1.0 - gamma) * Acc[i0, i] + gamma * an)
+                        U[i1, i] = x[i]
+                        Acc[i1, i] = an
+            if k < 0 or level == levels - 1:
+                # ---- contact forces at the output level: P - Mw w'' - Ks w - Cs w' + KG qv + CG qv'
+                for ib in range(lo, hi):
+                    b = ib if full else pidx[ib]
+                    s0 = r[b]
+                    s1 = v * r1[b]
+                    s2 = v * v * r2[b] + acc * r1[b]
+                    if act[b]:
+                        for j in range(n):
+                            Aj = U[i1, nd + j]
+                            Ad = V[i1, nd + j]
+                            s0 += phi[b, j] * Aj
+                            s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
+                            s2 += phi[b, j] * Acc[i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
+                                + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
+                    w0[b] = s0
+                    w1[b] = s1
+                    w2[b] = s2
+                for ia in range(na if full else (1 if ncar > 0 else 0)):
+                    a = ia if full else a1
+                    f = P[a]
+                    for kk in range(pptr[a], pptr[a + 1]):
+                        b = pidx[kk]
+                        f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
+                    d = adof[a]
+                    if d >= 0:
+                        f += (KG2[a, 0] * U[i1, d] + KG2[a, 1] * U[i1, d + 1]
+                              + CG2[a, 0] * V[i1, d] + CG2[a, 1] * V[i1, d + 1])
+                    Q[i1, a] = f
+                # ---- peaks over the crossing window ------------------------------------
+                if (k + 1) * dt <= t_end:
+                    if ncar > 0:
+                        if U[i1, 0] > peaks[0]:
+                            peaks[0] = U[i1, 0]
+                        if abs(Acc[i1, 0]) > peaks[1]:
+                            peaks[1] = abs(Acc[i1, 0])
+                        if act[a1]:
+                            f = Q[i1, a1]
+                            if -f > peaks[2]:  # kept negated while running: max(-f) = -min(f)
+                                peaks[2] = -f
+                            if f > peaks[3]:
+                                peaks[3] = f
+                    y = 0.0
+                    ya = 0.0
+                    mo = 0.0
+                    for j in range(n):
+                        y += U[i1, nd + j] * mid[j]
+                        ya += Acc[i1, nd + j] * mid[j]
+                        mo += U[i1, nd + j] * kw[j] * kw[j] * mid[j]
+                    mo *= EI
+                    if y > peaks[4]:
+                        peaks[4] = y
+                    if abs(ya) > peaks[5]:
+                        peaks[5] = abs(ya)
+                    if mo > peaks[6]:
+                        peaks[6] = mo
+        k += 1
+    if ncar > 0:
+        if peaks[3] == -np.inf:  # the axle never reached the span
+            peaks[2] = np.nan
+            peaks[3] = np.nan
+        else:
+            peaks[2] = -peaks[2]
+
+
+@njit(cache=True, error_model="numpy")
+def batch_peaks(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
+                pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, t_cross,
+                a1, EI, out):
+    """Peaks of many runs of one vehicle and mode count; per-run arrays are indexed by run."""
+    n = kw.shape[1]
+    N = Mv2.shape[0] * 2 + n
+    na = offs.shape[0]
+    U = np.zeros((2, N))
+    V = np.zeros((2, N))
+    A = np.zeros((2, N))
+    Q = np.zeros((2, na))
+    dummy = np.zeros((1, 3, na))
+    for i in range(v0.shape[0]):
+        integrate(method, p1, p2, dt[i], nsteps[i], v0[i], acc[i], L[i], kw[i], Mb[i], Cb[i],
+                  Kb[i], offs, P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof,
+                  irr_kind[i], irr_par[i], dummy, dummy, False, U, V, A, Q, t_cross[i], a1,
+                  EI[i], out[i])

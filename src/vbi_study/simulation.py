@@ -29,7 +29,7 @@ import numpy as np
 from . import _kernel
 from ._validate import finite, integer_at_least, non_negative, positive
 from .bridge import Bridge
-from .irregularity import Smooth
+from .irregularity import CosineDip, Smooth
 from .response import Response
 from .vehicles import GRAVITY, vehicle_matrices
 
@@ -119,9 +119,11 @@ def _prepared(vehicle, gravity: float):
     Mv2 = np.array([vm.Mv[d:d + 2, d:d + 2] for d in cdof]).reshape(ncar, 2, 2)
     Cv2 = np.array([vm.Cv[d:d + 2, d:d + 2] for d in cdof]).reshape(ncar, 2, 2)
     Kv2 = np.array([vm.Kv[d:d + 2, d:d + 2] for d in cdof]).reshape(ncar, 2, 2)
+    cars = [k for k, d in enumerate(vm.vehicle_first_dof) if d >= 0]
+    a1 = int(vm.vehicle_first_axle[cars[0]]) if cars else 0
     arrays = dict(offs=vm.axle_offsets.astype(float), P=vm.P.astype(float), Mw=vm.Mw, Cs=vm.Cs,
                   Ks=vm.Ks, pptr=pptr, pidx=np.array(pidx, dtype=np.int64), adof=adof, KG2=KG2,
-                  CG2=CG2, Mv2=Mv2, Cv2=Cv2, Kv2=Kv2, cdof=cdof)
+                  CG2=CG2, Mv2=Mv2, Cv2=Cv2, Kv2=Kv2, cdof=cdof, a1=a1)
     return vm, arrays
 
 
@@ -157,6 +159,25 @@ def irregularity_samples(irregularity, offsets, speed, acceleration, times) -> n
     x = s[:, None] - offsets[None, :]
     r, r1, r2 = irregularity.evaluate(x)
     return np.ascontiguousarray(np.stack([r, r1, r2], axis=1))
+
+
+def _method(solver):
+    if solver.method == "wilson-theta":
+        return _kernel.WILSON, solver.theta, 0.0
+    return _kernel.NEWMARK, solver.beta, solver.gamma
+
+
+def _surface_arrays(irregularity, solver, offsets, speed, acceleration, times):
+    """Kernel encoding of a profile: (kind, params, samples at evaluation times, at outputs)."""
+    na = len(offsets)
+    none = np.zeros((1, 3, na))
+    if isinstance(irregularity, Smooth):
+        return 0, np.zeros(3), none, none
+    if isinstance(irregularity, CosineDip):
+        return 1, np.array([irregularity.depth, irregularity.length, irregularity.position]), none, none
+    tau = solver.theta * solver.dt if solver.method == "wilson-theta" else solver.dt
+    return (2, np.zeros(3), irregularity_samples(irregularity, offsets, speed, acceleration, times[:-1] + tau),
+            irregularity_samples(irregularity, offsets, speed, acceleration, times))
 
 
 def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0,
@@ -205,25 +226,18 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
         if np.any(speed + acceleration * times < 0.0):
             raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
                              "shorten solver.tail")
-    smooth = isinstance(irregularity, Smooth)
-    if smooth:
-        rr_o = rr_e = np.zeros((1, 3, na))
-    else:
-        tau = solver.theta * dt if solver.method == "wilson-theta" else dt
-        rr_o = irregularity_samples(irregularity, arr["offs"], speed, acceleration, times)
-        rr_e = irregularity_samples(irregularity, arr["offs"], speed, acceleration, times[:-1] + tau)
+    kind, par, rr_e, rr_o = _surface_arrays(irregularity, solver, arr["offs"], speed, acceleration, times)
     U = np.empty((nsteps + 1, N))
     V = np.empty((nsteps + 1, N))
     A = np.empty((nsteps + 1, N))
     Q = np.empty((nsteps + 1, na))
-    if solver.method == "wilson-theta":
-        method, p1, p2 = _kernel.WILSON, solver.theta, 0.0
-    else:
-        method, p1, p2 = _kernel.NEWMARK, solver.beta, solver.gamma
+    method, p1, p2 = _method(solver)
+    peaks = np.empty(7)
     _kernel.integrate(method, p1, p2, dt, nsteps, speed, acceleration, bridge.span, kw, Mb, Cb, Kb,
                       arr["offs"], arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"],
                       arr["pidx"], arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"],
-                      arr["Kv2"], arr["cdof"], rr_e, rr_o, not smooth, U, V, A, Q)
+                      arr["Kv2"], arr["cdof"], kind, par, rr_e, rr_o, True, U, V, A, Q, t_cross,
+                      arr["a1"], bridge.EI, peaks)
     return Response(t=times, q=U, qd=V, qdd=A, contact=Q, bridge=bridge, modes=n,
                     n_vehicle_dof=vm.n_dof, axle_offsets=arr["offs"], speed=speed,
                     acceleration=acceleration, crossing_time=t_cross,
