@@ -83,9 +83,105 @@ def run_one(run_id: str, case: dict, histories: bool):
     return row, hist
 
 
+def _failed(run_id, exc):
+    row = {"run_id": run_id, **{m: math.nan for m in METRICS}, "status": "failed",
+           "error": f"{type(exc).__name__}: {exc}".splitlines()[0], "warnings": "", "n_steps": 0,
+           "elapsed_s": 0.0}
+    return row, None
+
+
+def _batch_key(case):
+    """Runs that share vehicle, gravity and integrator (all but dt) go through one kernel call."""
+    s = dict(case["solver"])
+    s.pop("dt")
+    return json.dumps([case["vehicle"], case["gravity"], s], sort_keys=True)
+
+
+def run_peaks_batch(items):
+    """Peaks of many smooth / cosine-dip runs through :func:`vbi_study.batch.crossing_peaks`."""
+    from ..batch import crossing_peaks
+    from ..simulation import ResolutionWarning, _check_resolution, time_grid
+    from .build import build_bridge, build_irregularity, build_models
+
+    out = []
+    groups: dict[str, list] = {}
+    for rid, case in items:
+        groups.setdefault(_batch_key(case), []).append((rid, case))
+    bridges: dict = {}
+    for members in groups.values():
+        t0 = time.perf_counter()
+        try:
+            first = build_models(members[0][1])
+        except Exception as exc:  # the whole group shares the failing vehicle or solver
+            out.extend(_failed(rid, exc) for rid, _ in members)
+            continue
+        vehicle, solver, gravity = first["vehicle"], first["solver"], first["gravity"]
+        length = vehicle.matrices(gravity).length
+        runs, ok = [], []
+        for rid, case in members:
+            try:
+                key = json.dumps(case["bridge"], sort_keys=True)
+                bridge = bridges.get(key) or bridges.setdefault(key, build_bridge(case["bridge"]))
+                irr = build_irregularity(case["irregularity"], bridge, length)
+                speed, acc, dt = float(case["speed"]), float(case["acceleration"]), float(case["solver"]["dt"])
+                if not (speed > 0 and math.isfinite(speed)):
+                    raise ValueError(f"speed must be positive, got {speed!r}")
+                if not (dt > 0 and math.isfinite(dt)):
+                    raise ValueError(f"solver.dt must be positive, got {dt!r}")
+                s = solver if dt == solver.dt else type(solver)(**{**solver.__dict__, "dt": dt})
+                _, nsteps = time_grid(length, bridge, speed, acc, s)
+                if acc < 0 and speed + acc * nsteps * dt < 0:
+                    raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
+                                     "shorten solver.tail")
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always", ResolutionWarning)
+                    _check_resolution(bridge, s, speed, irr)
+                runs.append((bridge, speed, acc, irr, dt))
+                ok.append((rid, "; ".join(str(w.message) for w in caught), nsteps))
+            except Exception as exc:
+                out.append(_failed(rid, exc))
+        if not runs:
+            continue
+        peaks = crossing_peaks(vehicle, runs, solver, gravity)
+        each = (time.perf_counter() - t0) / len(runs)
+        for (rid, warn, nsteps), p in zip(ok, peaks):
+            row = {"run_id": rid, **dict(zip(METRICS, map(float, p))), "status": "ok", "error": "",
+                   "warnings": warn, "n_steps": int(nsteps), "elapsed_s": each}
+            out.append((row, None))
+    return out
+
+
 def run_batch(items, histories: bool):
-    """Worker entry point: a list of (run_id, case) -> list of (row, histories)."""
-    return [run_one(rid, case, histories) for rid, case in items]
+    """Worker entry point: a list of (run_id, case, grid columns) -> list of (row, histories).
+
+    Runs without histories on a smooth or cosine-dip surface take the batch kernel; the rest
+    (histories, sampled or random profiles) run one by one through ``simulate``.  Each row
+    carries the flattened case and the grid columns."""
+    fast, slow = [], []
+    meta = {}
+    for rid, case, gcols in items:
+        meta[rid] = {**flatten(case), **gcols}
+        kind = case["irregularity"]["kind"]
+        (fast if not histories and kind in ("smooth", "cosine-dip") else slow).append((rid, case))
+    out = run_peaks_batch(fast) if fast else []
+    out.extend(run_one(rid, case, histories) for rid, case in slow)
+    for row, _ in out:
+        row.update(meta[row["run_id"]])
+    return out
+
+
+#: columns stored as integers; every other number is stored as float64 so parts agree
+INT_COLUMNS = {"solver_modes", "n_steps", "irregularity_seed", "irregularity_class",
+               "irregularity_components", "seeds"}
+
+
+def _typed(row: dict) -> dict:
+    for k, v in row.items():
+        if isinstance(v, bool) or v is None:
+            continue
+        if isinstance(v, (int, float, np.integer, np.floating)):
+            row[k] = int(v) if k in INT_COLUMNS else float(v)
+    return row
 
 
 @dataclass
@@ -125,36 +221,51 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     done = store.finished_ids()
 
     grid_cols = [column_name(k) for k in study.grid_keys()]
-    rows_meta = {}
-    pending = []
-    seen = set()
-    n_total = 0
+    # one pass over the run ids: duplicates and stored runs drop out; the column set is the
+    # union over the (shared, memoised) case sections, so every part has the same schema
+    seen, flat_seen, columns = set(), set(), set(grid_cols)
+    n_pending = 0
     for rid, gv, case in study.cases():
-        n_total += 1
         if rid in seen:
             continue
         seen.add(rid)
-        if rid in done:
-            continue
-        pending.append((rid, case))
-        rows_meta[rid] = {**flatten(case), **{column_name(k): v for k, v in gv.items()}}
-    columns = sorted({c for m in rows_meta.values() for c in m})
-    outcome = Outcome(total=len(seen), skipped=len(seen) - len(pending))
+        for k, v in case.items():
+            if isinstance(v, dict):
+                if id(v) not in flat_seen:
+                    flat_seen.add(id(v))
+                    columns.update(flatten(v, k))
+            else:
+                columns.add(k)
+        n_pending += rid not in done
+    columns = sorted(columns)
+    outcome = Outcome(total=len(seen), skipped=len(seen) - n_pending)
 
     meta = provenance(study)
     manifest = dict(meta, status="running", out=str(root), grid_columns=grid_cols,
                     metrics=list(METRICS))
     store.write_manifest(manifest)
 
-    n_pending = len(pending)
     ncpu = os.cpu_count() or 1
     n_jobs = ncpu if jobs in (None, -1, 0) else max(1, int(jobs))
     if batch_size is None:
         batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
-    batches = [pending[i:i + batch_size] for i in range(0, n_pending, batch_size)]
-    n_jobs = max(1, min(n_jobs, len(batches)))
+    n_jobs = max(1, min(n_jobs, math.ceil(n_pending / batch_size) if n_pending else 1))
     if backend == "loky" and n_pending <= 16:
         n_jobs = 1  # a handful of crossings run faster here than a worker pool starts
+
+    def batches():
+        """Stream batches of pending runs (memory stays flat however large the grid)."""
+        emitted, batch = set(), []
+        for rid, gv, case in study.cases():
+            if rid in done or rid in emitted:
+                continue
+            emitted.add(rid)
+            batch.append((rid, case, {column_name(k): v for k, v in gv.items()}))
+            if len(batch) == batch_size:
+                yield batch
+                batch = []
+        if batch:
+            yield batch
 
     rows, hists = [], []
     last_flush = time.monotonic()
@@ -162,8 +273,7 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     def flush():
         nonlocal rows, hists, last_flush
         if rows:
-            full = [{c: r.get(c) for c in columns} | r for r in rows]
-            store.write_summary(full, meta)
+            store.write_summary([_typed({c: r.get(c) for c in columns} | r) for r in rows], meta)
         if hists:
             store.write_histories(hists, meta)
         rows, hists = [], []
@@ -186,10 +296,9 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
         with parallel_config(**config):
             results = Parallel(n_jobs=n_jobs if backend != "dask" else -1, return_as=return_as,
                                batch_size=1, pre_dispatch="2*n_jobs")(
-                delayed(run_batch)(b, study.histories) for b in batches)
+                delayed(run_batch)(b, study.histories) for b in batches())
             for batch in results:
                 for row, hist in batch:
-                    row.update(rows_meta[row["run_id"]])
                     rows.append(row)
                     if row["status"] == "ok":
                         outcome.ok += 1

@@ -354,22 +354,8 @@ def resolve_bridge(spec: dict, err) -> dict:
     return spec
 
 
-def resolve_case(raw: dict, err) -> dict:
-    """A fully resolved case (presets expanded, defaults filled): what is hashed and run."""
-    if "vehicle" not in raw:
-        err("vehicle", "missing")
-    if "bridge" not in raw:
-        err("bridge", "missing")
-    if "speed" not in raw:
-        err("speed", "missing")
-    case = {
-        "vehicle": resolve_vehicle(raw["vehicle"], err),
-        "bridge": resolve_bridge(raw["bridge"], err),
-        "speed": raw["speed"],
-        "acceleration": raw.get("acceleration", 0.0),
-        "gravity": raw.get("gravity", 9.81),
-    }
-    irr = dict(raw.get("irregularity", {"kind": "smooth"}))
+def resolve_irregularity(raw_irr, span, err) -> dict:
+    irr = dict(raw_irr if raw_irr is not None else {"kind": "smooth"})
     kind = irr.setdefault("kind", "smooth")
     if kind not in IRREGULARITY_KINDS:
         close = difflib.get_close_matches(str(kind), IRREGULARITY_KINDS, n=1)
@@ -385,18 +371,55 @@ def resolve_case(raw: dict, err) -> dict:
         for k in ("depth", "length"):
             if k not in irr:
                 err(f"irregularity.{k}", "missing")
-        irr.setdefault("position", case["bridge"]["span"] / 2)
-    case["irregularity"] = irr
+        irr.setdefault("position", span / 2)
+    if kind == "random":
+        from .randomtrack import resolve_random
+
+        irr = resolve_random(irr, err)
+    return irr
+
+
+def resolve_solver(raw_solver, err) -> dict:
     solver = {"method": "wilson-theta", "dt": 0.005, "modes": 1, "theta": 1.4, "beta": 0.25,
               "gamma": 0.5, "tail": 0.0}
-    solver.update(raw.get("solver", {}))
+    solver.update(raw_solver or {})
     if solver["method"] not in ("wilson-theta", "newmark"):
         close = difflib.get_close_matches(str(solver["method"]), ["wilson-theta", "newmark"], n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         err("solver.method", f"unknown method {solver['method']!r}{hint}")
     solver["modes"] = int(solver["modes"])
-    case["solver"] = solver
+    return solver
+
+
+SECTIONS = ("vehicle", "bridge", "irregularity", "solver")
+
+
+def resolve_section(name, raw: dict, err, span=None):
+    if name == "vehicle":
+        return resolve_vehicle(raw["vehicle"], err)
+    if name == "bridge":
+        return resolve_bridge(raw["bridge"], err)
+    if name == "irregularity":
+        return resolve_irregularity(raw.get("irregularity"), span, err)
+    return resolve_solver(raw.get("solver"), err)
+
+
+def resolve_case(raw: dict, err) -> dict:
+    """A fully resolved case (presets expanded, defaults filled): what is hashed and run."""
+    for k in ("vehicle", "bridge", "speed"):
+        if k not in raw:
+            err(k, "missing")
+    case = {"vehicle": resolve_section("vehicle", raw, err),
+            "bridge": resolve_section("bridge", raw, err),
+            "speed": raw["speed"], "acceleration": raw.get("acceleration", 0.0),
+            "gravity": raw.get("gravity", 9.81)}
+    case["irregularity"] = resolve_section("irregularity", raw, err, case["bridge"]["span"])
+    case["solver"] = resolve_section("solver", raw, err)
     return case
+
+
+def _canonical(x) -> str:
+    return json.dumps(normalise(x), sort_keys=True, separators=(",", ":"))
 
 
 # --- the study ----------------------------------------------------------------------------
@@ -425,25 +448,64 @@ class Study:
         return keys + (["irregularity.seed"] if self.seeds > 1 else [])
 
     def cases(self):
-        """Yield ``(run_id, grid_values, case)`` for every run, in grid order."""
+        """Yield ``(run_id, grid_values, case)`` for every run, in grid order.
+
+        Sections the grid does not touch are resolved once and shared; touched sections are
+        resolved once per distinct value (memoised), and the run id is hashed from cached
+        canonical fragments, so expanding 10^5 runs takes about a second.  Treat the yielded
+        cases as read-only."""
         value_lists = [values for _, values in self.axes]
         keys = [ks for ks, _ in self.axes]
-        seed0 = self.raw.get("irregularity", {}).get("seed", 0) if isinstance(self.raw.get("irregularity"), dict) else 0
+        raw_irr = self.raw.get("irregularity")
+        seed0 = raw_irr.get("seed", 0) if isinstance(raw_irr, dict) else 0
+        memo: dict = {}
+        base_frag = {k: _canonical(v) for k, v in self.base.items()}
+
+        def section(name, patch, span):
+            key = (name, json.dumps(patch, sort_keys=True, default=str), span)
+            hit = memo.get(key)
+            if hit is None:
+                raw = {name: copy.deepcopy(self.raw.get(name))} if name in self.raw else {}
+                for k, v in patch:
+                    set_path(raw, k, v)
+                value = resolve_section(name, raw, _raise_plain, span)
+                hit = memo[key] = (value, _canonical(value))
+            return hit
+
         for combo in itertools.product(*value_lists):
-            raw = copy.deepcopy(self.raw)
             gv = {}
+            patches: dict[str, list] = {}
+            top = {}
             for ks, vals in zip(keys, combo):
                 for k, v in zip(ks, vals):
-                    set_path(raw, k, v)
                     gv[k] = v
-            case = resolve_case(raw, _raise_plain)
+                    head = k.split(".", 1)[0]
+                    if head in SECTIONS:
+                        patches.setdefault(head, []).append((k, v))
+                    else:
+                        top[head] = v
+            case = dict(self.base)
+            frag = dict(base_frag)
+            for k, v in top.items():
+                case[k] = v
+                frag[k] = _canonical(v)
+            if "bridge" in patches:
+                case["bridge"], frag["bridge"] = section("bridge", patches["bridge"], None)
+            span = case["bridge"]["span"]
+            for name in ("vehicle", "solver"):
+                if name in patches:
+                    case[name], frag[name] = section(name, patches[name], None)
+            if "irregularity" in patches or ("bridge" in patches and case["irregularity"].get("kind") == "cosine-dip"
+                                             and "position" not in (raw_irr or {})):
+                case["irregularity"], frag["irregularity"] = section("irregularity", patches.get("irregularity", []), span)
             for s in range(self.seeds):
-                c = case
+                c, f = case, frag
                 if self.seeds > 1:
-                    c = copy.deepcopy(case)
-                    c["irregularity"]["seed"] = int(seed0) + s
+                    c = dict(case, irregularity=dict(case["irregularity"], seed=int(seed0) + s))
+                    f = dict(frag, irregularity=_canonical(c["irregularity"]))
                     gv = dict(gv, **{"irregularity.seed": int(seed0) + s})
-                yield run_id(c), dict(gv), c
+                text = "{" + ",".join(f'"{k}":{f[k]}' for k in sorted(f)) + "}"
+                yield hashlib.sha256(text.encode()).hexdigest()[:16], dict(gv), c
 
 
 def _raise_plain(field, message):
