@@ -42,3 +42,30 @@ def test_fast_path_equals_reference(case, method):
         g = ref.histories()[k]
         ok = np.isfinite(g)
         assert rel(h[ok], g[ok]) < 1e-9
+
+
+@pytest.mark.parametrize("method", ["wilson-theta", "newmark"])
+def test_batch_peaks_equal_single_runs(method):
+    """The batch path (runs grouped by shared matrices) gives simulate(...).peaks() per run."""
+    from vbi_study import Bridge
+    from vbi_study.batch import crossing_peaks
+    from vbi_study.response import METRICS
+
+    soft = Bridge(span=24.0, E=2.943e10, I=3.0, mass=3.0e4, damping_ratio=0.01)
+    runs = []
+    for br in (LOU_ZENG_2007_BRIDGE, soft):
+        for v in (18.0, 27.78):
+            for irr in (None, CosineDip(1e-3, 0.8, 10.0), CosineDip(2e-3, 6.0, 9.0)):
+                runs.append((br, v, 0.0, irr, None))
+    runs.append((LOU_ZENG_2007_BRIDGE, 30.0, -0.8, CosineDip(1e-3, 2.0, 5.0), 0.002))
+    s = SolverSettings(method=method, modes=4, dt=0.004)
+    got = crossing_peaks(LOU_ZENG_2007_CAR, runs, s)
+    for row, (br, v, a, irr, dt) in zip(got, runs):
+        sd = SolverSettings(method=method, modes=4, dt=dt or 0.004)
+        ref = simulate(LOU_ZENG_2007_CAR, br, v, acceleration=a, irregularity=irr, solver=sd,
+                       check_resolution=False).peaks()
+        for m, x in zip(METRICS, row):
+            assert x == pytest.approx(ref[m], rel=1e-10, abs=0), m
+    # moving forces: car metrics are NaN
+    f = crossing_peaks(MovingForces((0.0, 3.0), (1e5, 1e5)), runs[:2], s)
+    assert np.all(np.isnan(f[:, :4])) and np.all(f[:, 4:] > 0)

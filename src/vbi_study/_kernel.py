@@ -4,17 +4,23 @@ The system ``M(t) q'' + C(t) q' + K(t) q = F(t)`` with ``q = [qv, A]`` has an ar
 structure: each car's two DOFs couple only with the beam modes, and the time-dependent parts
 come only from the axles that are on the span.  Each step therefore
 
-1. evaluates the mode shapes at the axles on the span (sine/cosine recurrences),
-2. forms the effective matrix ``K + c_M M + c_C C`` directly in that structure,
-3. eliminates every car's 2x2 block (static condensation), and
-4. solves the remaining ``n x n`` modal system by Gaussian elimination with partial pivoting.
+1. evaluates the mode shapes at the axles on the span (sine/cosine by angle addition),
+2. forms the effective matrix ``K + c_M M + c_C C`` in that structure: the modal block is
+   ``diag + P Q^T`` with one rank-1 term per axle on the span,
+3. eliminates every car's 2x2 block (static condensation: two more rank-1 terms per car),
+4. factorises the ``n x n`` modal block (Woodbury when the rank is below ``n``, else LU with
+   partial pivoting), and
+5. solves, updates and post-processes every run that shares these matrices.
+
+Runs that share vehicle, bridge, speed, acceleration and time step have the same matrices at
+every step (only the surface and hence the loads differ), so a group of them is marched
+together and each factorisation serves the whole group.
 
 This is algebraically the same computation as :mod:`vbi_study.reference` (full matrices,
-``numpy.linalg.solve``); the tests hold the two to 1e-9.
-
-The step loop (:func:`_march`) is one function on purpose: it allocates nothing, holds no
-reference counts (``_nrt=False``) and calls nothing but the small dense solver, because passing
-some thirty arrays to helper functions at every step cost more than the arithmetic.
+``numpy.linalg.solve``); the tests hold the two to 1e-9.  The step loop (:func:`_march`) is one
+function on purpose: it allocates nothing and holds no reference counts (``_nrt=False``),
+because passing some thirty arrays to helper functions at every step cost more than the
+arithmetic.
 """
 
 from __future__ import annotations
@@ -28,9 +34,8 @@ FAST = {"contract", "reassoc", "arcp", "nsz"}
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
-def _solve_dense(E, b):
-    """Solve E x = b in place (b becomes x) by Gaussian elimination with partial pivoting."""
-    n = b.shape[0]
+def _lu(E, piv, n):
+    """In-place LU factorisation with partial pivoting of the leading n x n block of E."""
     for k in range(n):
         p = k
         big = abs(E[k, k])
@@ -38,17 +43,28 @@ def _solve_dense(E, b):
             if abs(E[i, k]) > big:
                 big = abs(E[i, k])
                 p = i
+        piv[k] = p
         if p != k:
-            for j in range(k, n):
+            for j in range(n):
                 E[k, j], E[p, j] = E[p, j], E[k, j]
-            b[k], b[p] = b[p], b[k]
-        piv = E[k, k]
+        d = E[k, k]
         for i in range(k + 1, n):
-            f = E[i, k] / piv
+            f = E[i, k] / d
+            E[i, k] = f
             if f != 0.0:
                 for j in range(k + 1, n):
                     E[i, j] -= f * E[k, j]
-                b[i] -= f * b[k]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
+def _lu_solve(E, piv, b, n):
+    """Solve with the factors of :func:`_lu`; b (length >= n) is overwritten."""
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            b[k], b[p] = b[p], b[k]
+        for i in range(k + 1, n):
+            b[i] -= E[i, k] * b[k]
     for k in range(n - 1, -1, -1):
         s = b[k]
         for j in range(k + 1, n):
@@ -61,38 +77,43 @@ def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, M
               pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
               record, U, V, Acc, Q, t_cross, a1, EI, peaks):
     """March ``nsteps`` steps of Wilson-theta (method 0, p1 = theta) or Newmark (method 1,
-    p1 = beta, p2 = gamma) from rest.
+    p1 = beta, p2 = gamma) from rest, for a group of runs that share every matrix.
 
-    ``record``: fill U, V, Acc (nsteps+1, N) and Q (nsteps+1, na); otherwise they are two-row
-    ring buffers and, with Wilson-theta, only the contact force of axle ``a1`` is computed.  Either way ``peaks`` (7,) receives the standard metrics over the crossing
-    window ``t <= t_cross`` (car metrics of the first car, contact force of axle ``a1``; NaN
-    where there is no car)."""
+    Per run ``r``: ``irr_kind[r]`` (0 smooth, 1 cosine dip with ``irr_par[r] = depth, length,
+    position``, 2 samples ``rr_e``/``rr_o`` of shape (steps, 3, n_axles), one run only),
+    state ``U, V, Acc[r]`` of shape (nsteps+1, N) with ``record`` or (2, N) ring buffers
+    otherwise (then, with Wilson-theta, only the contact force of axle ``a1`` is computed),
+    contact forces ``Q[r]`` and ``peaks[r]`` (7,), the standard metrics over the crossing
+    window ``t <= t_cross`` (car metrics of the first car, contact force of axle ``a1``)."""
     n = kw.shape[0]
-    N = U.shape[1]
+    N = U.shape[2]
     na = offs.shape[0]
     ncar = cdof.shape[0]
     nd = N - n
     kmax = na + 2 * ncar
     work = np.zeros(n * (2 * kmax + n + 3 + 2 * max(nd, 1) + 2 * na) + kmax * (kmax + 1)
-                    + 4 * N + 11 * na)
+                    + 4 * N + 11 * na + 8 * max(ncar, 1))
+    ipiv = np.zeros(max(n, kmax), dtype=np.int64)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
     _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
            pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, act, acar)
+           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
 def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
            pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, act, acar):
+           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar):
     """The step loop of :func:`integrate`; every work array is a view of ``work``.
 
-    Each pass of the loop over ``phase`` handles one time level: phase 0 the initial
-    acceleration (t = 0), phase 1 the equilibrium level ``t + tau`` (solve), phase 2 the output
-    level ``t + dt`` (contact forces and peaks; for Newmark it coincides with phase 1)."""
+    Step ``k = -1`` is the initial state (acceleration from ``M(0) a = F(0)``).  For each step
+    the shared matrices are factorised once at the equilibrium level ``te`` (``t + theta dt`` or
+    ``t + dt``), then every run is solved and updated; the output level ``t + dt`` (contact
+    forces, peaks) follows, re-evaluating the mode shapes for Wilson-theta."""
     n = kw.shape[0]
-    N = U.shape[1]
+    NR = U.shape[0]
+    N = U.shape[2]
     na = offs.shape[0]
     ncar = cdof.shape[0]
     nd = N - n
@@ -125,16 +146,18 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
     r2 = work[o:o + na]; o += na
     so = work[o:o + na]; o += na
     co = work[o:o + na]; o += na
+    Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
     for j in range(n):
         mid[j] = np.sin(kw[j] * 0.5 * L)
-    for i in range(7):
-        peaks[i] = -np.inf
-    if ncar == 0:
-        for i in range(4):
-            peaks[i] = np.nan
+    for ir in range(NR):
+        for i in range(7):
+            peaks[ir, i] = -np.inf
+        if ncar == 0:
+            for i in range(4):
+                peaks[ir, i] = np.nan
     t_end = t_cross * (1.0 + 1e-12)
 
     if method == WILSON:
@@ -147,6 +170,9 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
         gamma = 0.5
         a2 = 0.0
         a3 = 0.0
+        u1 = 6.0 / (th * tau * tau)
+        u2 = 6.0 / (th * tau)
+        u3 = 1.0 - 3.0 / th
     else:
         beta, gamma = p1, p2
         th = 1.0
@@ -157,41 +183,42 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
         a3 = 0.5 / beta - 1.0
         cp2, cp3 = a2, a3
         cq2, cq3 = gamma / beta - 1.0, 0.5 * dt * (gamma / beta - 2.0)
+        u1 = u2 = u3 = 0.0
+    dense = False
+    kr = 0
 
     k = -1  # step index; -1 is the initial state
-    i1 = 0
     while k < nsteps:
-        # ---------------- time levels of this pass ----------------------------------------
         if k < 0:
-            levels = 1  # t = 0: initial acceleration, then outputs at the same level
+            levels = 1
+            i0 = 0
+            i1 = 0
+            t = 0.0
         else:
             levels = 1 if method == NEWMARK else 2
-        i0 = (k if record else k & 1) if k >= 0 else 0
-        i1 = (k + 1 if record else (k + 1) & 1) if k >= 0 else 0
-        t = k * dt if k >= 0 else 0.0
+            i0 = k if record else k & 1
+            i1 = k + 1 if record else (k + 1) & 1
+            t = k * dt
         for level in range(levels):
             if k < 0:
                 te = 0.0
                 row = 0
-                rr = rr_o
             elif level == 0:
                 te = t + tau
                 row = k
-                rr = rr_e
             else:
                 te = t + dt
                 row = k + 1
-                rr = rr_o
             # Only the output level of Wilson's peaks-only mode is partial: there the contact
             # force is needed at wheelset a1 alone, so only its bogie's axles are evaluated.
             full = record or k < 0 or level == 0
-            if not full and ncar == 0:
-                lo, hi = 0, 0
-            elif full:
+            if full:
                 lo, hi = 0, na
+            elif ncar == 0:
+                lo, hi = 0, 0
             else:
                 lo, hi = pptr[a1], pptr[a1 + 1]
-            # ---- axle positions, mode shapes (angle addition from one sin/cos pair) -----
+            # ---- axle positions, mode shapes (angle addition from one sin/cos pair) --------
             s = v0 * te + 0.5 * acc * te * te
             v = v0 + acc * te
             ss = np.sin(kw[0] * s)
@@ -214,88 +241,15 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                     for j in range(n):
                         phi[a, j] = 0.0
                         dphi[a, j] = 0.0
-            # ---- surface r, r', r'' under every axle ------------------------------------
-            if irr_kind == 2:
-                for ia in range(lo, hi):
-                    a = ia if full else pidx[ia]
-                    r[a] = rr[row, 0, a]
-                    r1[a] = rr[row, 1, a]
-                    r2[a] = rr[row, 2, a]
-            else:
-                for ia in range(lo, hi):
-                    a = ia if full else pidx[ia]
-                    r[a] = 0.0
-                    r1[a] = 0.0
-                    r2[a] = 0.0
-                if irr_kind == 1:
-                    depth, la, xc = irr_par[0], irr_par[1], irr_par[2]
-                    kd = 2.0 * np.pi / la
-                    for ia in range(lo, hi):
-                        a = ia if full else pidx[ia]
-                        xi = s - offs[a] - (xc - 0.5 * la)
-                        if 0.0 <= xi <= la:
-                            cx = np.cos(kd * xi)
-                            r[a] = 0.5 * depth * (1.0 - cx)
-                            r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
-                            r2[a] = 0.5 * depth * kd * kd * cx
-            if k < 0 or level == 0:
-                # ---- solve (ck K + cm M + cc C) x = F + M p + C q at te ------------------
+            solve = k < 0 or level == 0
+            if solve:
+                # ---- shared effective matrix: ck K + cm M + cc C at te --------------------
                 if k < 0:
                     cm, cc, ck = 1.0, 0.0, 0.0
-                    for i in range(N):
-                        p[i] = 0.0
-                        q[i] = 0.0
                 else:
                     cm, cc, ck = a0, a1c, 1.0
-                    for i in range(N):
-                        p[i] = a0 * U[i0, i] + cp2 * V[i0, i] + cp3 * Acc[i0, i]
-                        q[i] = a1c * U[i0, i] + cq2 * V[i0, i] + cq3 * Acc[i0, i]
-                # right-hand side R = F(t) + M(t) p + C(t) q
-                for i in range(N):
-                    R[i] = 0.0
-                for c in range(ncar):
-                    d = cdof[c]
-                    for i in range(2):
-                        for j in range(2):
-                            R[d + i] += Mv2[c, i, j] * p[d + j] + Cv2[c, i, j] * q[d + j]
-                for j in range(n):
-                    R[nd + j] = Mb[j] * p[nd + j] + Cb[j] * q[nd + j]
-                for a in range(na):
-                    d = adof[a]
-                    if d >= 0:
-                        R[d] += KG2[a, 0] * r[a] + v * CG2[a, 0] * r1[a]
-                        R[d + 1] += KG2[a, 1] * r[a] + v * CG2[a, 1] * r1[a]
-                    if act[a]:
-                        sp = 0.0
-                        sq = 0.0
-                        sq1 = 0.0
-                        for j in range(n):
-                            sp += phi[a, j] * p[nd + j]
-                            sq += phi[a, j] * q[nd + j]
-                            sq1 += dphi[a, j] * q[nd + j]
-                        wp[a] = sp
-                        wq[a] = sq
-                        wq1[a] = sq1
-                for a in range(na):
-                    if not act[a]:
-                        continue
-                    d = adof[a]
-                    f = P[a]
-                    for kk in range(pptr[a], pptr[a + 1]):
-                        b = pidx[kk]
-                        f -= Ks[a, b] * r[b] + v * Cs[a, b] * r1[b] + Mw[a, b] * (v * v * r2[b] + acc * r1[b])
-                        if act[b]:
-                            f += Mw[a, b] * wp[b] + Cs[a, b] * wq[b] + 2.0 * v * Mw[a, b] * wq1[b]
-                    if d >= 0:
-                        R[d] -= CG2[a, 0] * wq[a]
-                        R[d + 1] -= CG2[a, 1] * wq[a]
-                        f -= CG2[a, 0] * q[d] + CG2[a, 1] * q[d + 1]
-                    for j in range(n):
-                        R[nd + j] += f * phi[a, j]
-                # effective modal block diag(Dg) + Pf Qf^T: rank 1 per axle, 2 per car
                 for j in range(n):
                     Dg[j] = ck * Kb[j] + cm * Mb[j] + cc * Cb[j]
-                    Rm[j] = R[nd + j]
                 for c in range(ncar):
                     acar[c] = False
                 kr = 0
@@ -332,7 +286,7 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                             for j in range(n):
                                 Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
                                 Bm[j, d + i] -= phi[a, j] * g
-                # static condensation of each car's 2x2 block: E -= Bm Di Bv, Rm -= Bm Di Rv
+                # static condensation of each car's 2x2 block: modal block -= Bm Di Bv
                 for c in range(ncar):
                     d = cdof[c]
                     d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
@@ -340,169 +294,274 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                     d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
                     d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
                     det = d00 * d11 - d01 * d10
-                    i00 = d11 / det
-                    i01 = -d01 / det
-                    i10 = -d10 / det
-                    i11 = d00 / det
-                    y0 = i00 * R[d] + i01 * R[d + 1]
-                    y1 = i10 * R[d] + i11 * R[d + 1]
-                    x[d] = y0
-                    x[d + 1] = y1
+                    Di[c, 0] = d11 / det
+                    Di[c, 1] = -d01 / det
+                    Di[c, 2] = -d10 / det
+                    Di[c, 3] = d00 / det
                     if acar[c]:
                         for j in range(n):
                             b0 = Bv[d, j]
                             b1 = Bv[d + 1, j]
-                            Bv[d, j] = i00 * b0 + i01 * b1  # Bv <- Di Bv
-                            Bv[d + 1, j] = i10 * b0 + i11 * b1
+                            Bv[d, j] = Di[c, 0] * b0 + Di[c, 1] * b1  # Bv <- Di Bv
+                            Bv[d + 1, j] = Di[c, 2] * b0 + Di[c, 3] * b1
                             Pf[j, kr] = Bm[j, d]
                             Pf[j, kr + 1] = Bm[j, d + 1]
                             Qf[j, kr] = -Bv[d, j]
                             Qf[j, kr + 1] = -Bv[d + 1, j]
-                            Rm[j] -= Bm[j, d] * y0 + Bm[j, d + 1] * y1
                         kr += 2
-                if kr < n:
-                    # Woodbury: (D + P Q^T)^-1 b = D^-1 b - D^-1 P (I + Q^T D^-1 P)^-1 Q^T D^-1 b
+                # factorise diag(Dg) + Pf Qf^T once for every run of the group
+                dense = kr >= n
+                if dense:
+                    for i in range(n):
+                        for j in range(n):
+                            sacc = 0.0
+                            for l in range(kr):
+                                sacc += Pf[i, l] * Qf[j, l]
+                            E[i, j] = sacc
+                        E[i, i] += Dg[i]
+                    _lu(E, ipiv, n)
+                else:
+                    # Woodbury: (D + P Q^T)^-1 b = D^-1 b - (D^-1 P) S^-1 Q^T D^-1 b,
+                    # S = I + Q^T D^-1 P
                     for j in range(n):
-                        Rm[j] /= Dg[j]
                         for l in range(kr):
                             Pf[j, l] /= Dg[j]
                     for l in range(kr):
-                        acc_ = 0.0
-                        for j in range(n):
-                            acc_ += Qf[j, l] * Rm[j]
-                        yk[l] = acc_
                         for m2 in range(kr):
-                            acc_ = 0.0
+                            sacc = 0.0
                             for j in range(n):
-                                acc_ += Qf[j, l] * Pf[j, m2]
-                            S[l, m2] = acc_
+                                sacc += Qf[j, l] * Pf[j, m2]
+                            S[l, m2] = sacc
                         S[l, l] += 1.0
-                    _solve_dense(S[:kr, :kr], yk[:kr])
-                    for j in range(n):
-                        acc_ = Rm[j]
-                        for l in range(kr):
-                            acc_ -= Pf[j, l] * yk[l]
-                        Rm[j] = acc_
+                    _lu(S, ipiv, kr)
+            for ir in range(NR):
+                # ---- surface r, r', r'' under the axles evaluated at this level ---------------
+                kind = irr_kind[ir]
+                if kind == 2:
+                    for ia in range(lo, hi):
+                        a = ia if full else pidx[ia]
+                        if k >= 0 and level == 0:
+                            r[a] = rr_e[row, 0, a]
+                            r1[a] = rr_e[row, 1, a]
+                            r2[a] = rr_e[row, 2, a]
+                        else:
+                            r[a] = rr_o[row, 0, a]
+                            r1[a] = rr_o[row, 1, a]
+                            r2[a] = rr_o[row, 2, a]
                 else:
-                    for i in range(n):
+                    for ia in range(lo, hi):
+                        a = ia if full else pidx[ia]
+                        r[a] = 0.0
+                        r1[a] = 0.0
+                        r2[a] = 0.0
+                    if kind == 1:
+                        depth, la, xc = irr_par[ir, 0], irr_par[ir, 1], irr_par[ir, 2]
+                        kd = 2.0 * np.pi / la
+                        for ia in range(lo, hi):
+                            a = ia if full else pidx[ia]
+                            xi = s - offs[a] - (xc - 0.5 * la)
+                            if 0.0 <= xi <= la:
+                                cx = np.cos(kd * xi)
+                                r[a] = 0.5 * depth * (1.0 - cx)
+                                r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
+                                r2[a] = 0.5 * depth * kd * kd * cx
+                if solve:
+                    # ---- right-hand side R = F(te) + M(te) p + C(te) q of this run -----------
+                    if k < 0:
+                        for i in range(N):
+                            p[i] = 0.0
+                            q[i] = 0.0
+                    else:
+                        for i in range(N):
+                            p[i] = a0 * U[ir, i0, i] + cp2 * V[ir, i0, i] + cp3 * Acc[ir, i0, i]
+                            q[i] = a1c * U[ir, i0, i] + cq2 * V[ir, i0, i] + cq3 * Acc[ir, i0, i]
+                    for i in range(N):
+                        R[i] = 0.0
+                    for c in range(ncar):
+                        d = cdof[c]
+                        for i in range(2):
+                            for j in range(2):
+                                R[d + i] += Mv2[c, i, j] * p[d + j] + Cv2[c, i, j] * q[d + j]
+                    for j in range(n):
+                        R[nd + j] = Mb[j] * p[nd + j] + Cb[j] * q[nd + j]
+                    for a in range(na):
+                        d = adof[a]
+                        if d >= 0:
+                            R[d] += KG2[a, 0] * r[a] + v * CG2[a, 0] * r1[a]
+                            R[d + 1] += KG2[a, 1] * r[a] + v * CG2[a, 1] * r1[a]
+                        if act[a]:
+                            sp = 0.0
+                            sq = 0.0
+                            sq1 = 0.0
+                            for j in range(n):
+                                sp += phi[a, j] * p[nd + j]
+                                sq += phi[a, j] * q[nd + j]
+                                sq1 += dphi[a, j] * q[nd + j]
+                            wp[a] = sp
+                            wq[a] = sq
+                            wq1[a] = sq1
+                    for a in range(na):
+                        if not act[a]:
+                            continue
+                        d = adof[a]
+                        f = P[a]
+                        for kk in range(pptr[a], pptr[a + 1]):
+                            b = pidx[kk]
+                            f -= Ks[a, b] * r[b] + v * Cs[a, b] * r1[b] + Mw[a, b] * (v * v * r2[b] + acc * r1[b])
+                            if act[b]:
+                                f += Mw[a, b] * wp[b] + Cs[a, b] * wq[b] + 2.0 * v * Mw[a, b] * wq1[b]
+                        if d >= 0:
+                            R[d] -= CG2[a, 0] * wq[a]
+                            R[d + 1] -= CG2[a, 1] * wq[a]
+                            f -= CG2[a, 0] * q[d] + CG2[a, 1] * q[d + 1]
                         for j in range(n):
-                            acc_ = 0.0
-                            for l in range(kr):
-                                acc_ += Pf[i, l] * Qf[j, l]
-                            E[i, j] = acc_
-                        E[i, i] += Dg[i]
-                    _solve_dense(E, Rm)
-                for j in range(n):
-                    x[nd + j] = Rm[j]
-                for c in range(ncar):
-                    d = cdof[c]
-                    if acar[c]:
-                        y0 = x[d]  # x_v = Di R_v - (Di Bv) x_m
-                        y1 = x[d + 1]
-                        for j in range(n):
-                            y0 -= Bv[d, j] * Rm[j]
-                            y1 -= Bv[d + 1, j] * Rm[j]
+                            R[nd + j] += f * phi[a, j]
+                    # ---- solve: condense the cars, modal solve, back to the cars ----------------
+                    for j in range(n):
+                        Rm[j] = R[nd + j]
+                    for c in range(ncar):
+                        d = cdof[c]
+                        y0 = Di[c, 0] * R[d] + Di[c, 1] * R[d + 1]
+                        y1 = Di[c, 2] * R[d] + Di[c, 3] * R[d + 1]
                         x[d] = y0
                         x[d + 1] = y1
-                # ---- update the state to the output level ----------------------------------
-                if k < 0:
-                    for i in range(N):
-                        U[0, i] = 0.0
-                        V[0, i] = 0.0
-                        Acc[0, i] = x[i]
-                elif method == WILSON:
-                    for i in range(N):
-                        an = (6.0 / (th * tau * tau)) * (x[i] - U[i0, i]) - (6.0 / (th * tau)) * V[i0, i] \
-                            + (1.0 - 3.0 / th) * Acc[i0, i]
-                        U[i1, i] = U[i0, i] + dt * V[i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[i0, i])
-                        V[i1, i] = V[i0, i] + 0.5 * dt * (an + Acc[i0, i])
-                        Acc[i1, i] = an
-                else:
-                    for i in range(N):
-                        an = a0 * (x[i] - U[i0, i]) - a2 * V[i0, i] - a3 * Acc[i0, i]
-                        V[i1, i] = V[i0, i] + dt * ((1.0 - gamma) * Acc[i0, i] + gamma * an)
-                        U[i1, i] = x[i]
-                        Acc[i1, i] = an
-            if k < 0 or level == levels - 1:
-                # ---- contact forces at the output level: P - Mw w'' - Ks w - Cs w' + KG qv + CG qv'
-                for ib in range(lo, hi):
-                    b = ib if full else pidx[ib]
-                    s0 = r[b]
-                    s1 = v * r1[b]
-                    s2 = v * v * r2[b] + acc * r1[b]
-                    if act[b]:
+                        if acar[c]:
+                            for j in range(n):
+                                Rm[j] -= Bm[j, d] * y0 + Bm[j, d + 1] * y1
+                    if dense:
+                        _lu_solve(E, ipiv, Rm, n)
+                    else:
                         for j in range(n):
-                            Aj = U[i1, nd + j]
-                            Ad = V[i1, nd + j]
-                            s0 += phi[b, j] * Aj
-                            s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
-                            s2 += phi[b, j] * Acc[i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
-                                + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
-                    w0[b] = s0
-                    w1[b] = s1
-                    w2[b] = s2
-                for ia in range(na if full else (1 if ncar > 0 else 0)):
-                    a = ia if full else a1
-                    f = P[a]
-                    for kk in range(pptr[a], pptr[a + 1]):
-                        b = pidx[kk]
-                        f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
-                    d = adof[a]
-                    if d >= 0:
-                        f += (KG2[a, 0] * U[i1, d] + KG2[a, 1] * U[i1, d + 1]
-                              + CG2[a, 0] * V[i1, d] + CG2[a, 1] * V[i1, d + 1])
-                    Q[i1, a] = f
-                # ---- peaks over the crossing window ------------------------------------
-                if (k + 1) * dt <= t_end:
-                    if ncar > 0:
-                        if U[i1, 0] > peaks[0]:
-                            peaks[0] = U[i1, 0]
-                        if abs(Acc[i1, 0]) > peaks[1]:
-                            peaks[1] = abs(Acc[i1, 0])
-                        if act[a1]:
-                            f = Q[i1, a1]
-                            if -f > peaks[2]:  # kept negated while running: max(-f) = -min(f)
-                                peaks[2] = -f
-                            if f > peaks[3]:
-                                peaks[3] = f
-                    y = 0.0
-                    ya = 0.0
-                    mo = 0.0
+                            Rm[j] /= Dg[j]
+                        for l in range(kr):
+                            sacc = 0.0
+                            for j in range(n):
+                                sacc += Qf[j, l] * Rm[j]
+                            yk[l] = sacc
+                        _lu_solve(S, ipiv, yk, kr)
+                        for j in range(n):
+                            sacc = Rm[j]
+                            for l in range(kr):
+                                sacc -= Pf[j, l] * yk[l]
+                            Rm[j] = sacc
                     for j in range(n):
-                        y += U[i1, nd + j] * mid[j]
-                        ya += Acc[i1, nd + j] * mid[j]
-                        mo += U[i1, nd + j] * kw[j] * kw[j] * mid[j]
-                    mo *= EI
-                    if y > peaks[4]:
-                        peaks[4] = y
-                    if abs(ya) > peaks[5]:
-                        peaks[5] = abs(ya)
-                    if mo > peaks[6]:
-                        peaks[6] = mo
+                        x[nd + j] = Rm[j]
+                    for c in range(ncar):
+                        d = cdof[c]
+                        if acar[c]:
+                            y0 = x[d]  # x_v = Di R_v - (Di Bv) x_m
+                            y1 = x[d + 1]
+                            for j in range(n):
+                                y0 -= Bv[d, j] * Rm[j]
+                                y1 -= Bv[d + 1, j] * Rm[j]
+                            x[d] = y0
+                            x[d + 1] = y1
+                    # ---- update the state to t + dt -----------------------------------------
+                    if k < 0:
+                        for i in range(N):
+                            U[ir, 0, i] = 0.0
+                            V[ir, 0, i] = 0.0
+                            Acc[ir, 0, i] = x[i]
+                    elif method == WILSON:
+                        for i in range(N):
+                            an = u1 * (x[i] - U[ir, i0, i]) - u2 * V[ir, i0, i] + u3 * Acc[ir, i0, i]
+                            U[ir, i1, i] = U[ir, i0, i] + dt * V[ir, i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[ir, i0, i])
+                            V[ir, i1, i] = V[ir, i0, i] + 0.5 * dt * (an + Acc[ir, i0, i])
+                            Acc[ir, i1, i] = an
+                    else:
+                        for i in range(N):
+                            an = a0 * (x[i] - U[ir, i0, i]) - a2 * V[ir, i0, i] - a3 * Acc[ir, i0, i]
+                            V[ir, i1, i] = V[ir, i0, i] + dt * ((1.0 - gamma) * Acc[ir, i0, i] + gamma * an)
+                            U[ir, i1, i] = x[i]
+                            Acc[ir, i1, i] = an
+                if k < 0 or level == levels - 1:
+                    # ---- contact forces P - Mw w'' - Ks w - Cs w' + KG qv + CG qv' ------------
+                    for ib in range(lo, hi):
+                        b = ib if full else pidx[ib]
+                        s0 = r[b]
+                        s1 = v * r1[b]
+                        s2 = v * v * r2[b] + acc * r1[b]
+                        if act[b]:
+                            for j in range(n):
+                                Aj = U[ir, i1, nd + j]
+                                Ad = V[ir, i1, nd + j]
+                                s0 += phi[b, j] * Aj
+                                s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
+                                s2 += phi[b, j] * Acc[ir, i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
+                                    + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
+                        w0[b] = s0
+                        w1[b] = s1
+                        w2[b] = s2
+                    for ia in range(na if full else (1 if ncar > 0 else 0)):
+                        a = ia if full else a1
+                        f = P[a]
+                        for kk in range(pptr[a], pptr[a + 1]):
+                            b = pidx[kk]
+                            f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
+                        d = adof[a]
+                        if d >= 0:
+                            f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
+                                  + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
+                        Q[ir, i1, a] = f
+                    # ---- peaks over the crossing window --------------------------------------
+                    if (k + 1) * dt <= t_end:
+                        if ncar > 0:
+                            if U[ir, i1, 0] > peaks[ir, 0]:
+                                peaks[ir, 0] = U[ir, i1, 0]
+                            if abs(Acc[ir, i1, 0]) > peaks[ir, 1]:
+                                peaks[ir, 1] = abs(Acc[ir, i1, 0])
+                            if act[a1]:
+                                f = Q[ir, i1, a1]
+                                if -f > peaks[ir, 2]:  # kept negated while running
+                                    peaks[ir, 2] = -f
+                                if f > peaks[ir, 3]:
+                                    peaks[ir, 3] = f
+                        y = 0.0
+                        ya = 0.0
+                        mo = 0.0
+                        for j in range(n):
+                            y += U[ir, i1, nd + j] * mid[j]
+                            ya += Acc[ir, i1, nd + j] * mid[j]
+                            mo += U[ir, i1, nd + j] * kw[j] * kw[j] * mid[j]
+                        mo *= EI
+                        if y > peaks[ir, 4]:
+                            peaks[ir, 4] = y
+                        if abs(ya) > peaks[ir, 5]:
+                            peaks[ir, 5] = abs(ya)
+                        if mo > peaks[ir, 6]:
+                            peaks[ir, 6] = mo
         k += 1
     if ncar > 0:
-        if peaks[3] == -np.inf:  # the axle never reached the span
-            peaks[2] = np.nan
-            peaks[3] = np.nan
-        else:
-            peaks[2] = -peaks[2]
+        for ir in range(NR):
+            if peaks[ir, 3] == -np.inf:  # the axle never reached the span
+                peaks[ir, 2] = np.nan
+                peaks[ir, 3] = np.nan
+            else:
+                peaks[ir, 2] = -peaks[ir, 2]
 
 
 @njit(cache=True, error_model="numpy")
-def batch_peaks(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
-                pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, t_cross,
-                a1, EI, out):
-    """Peaks of many runs of one vehicle and mode count; per-run arrays are indexed by run."""
+def batch_peaks(method, p1, p2, group_start, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P,
+                Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par,
+                t_cross, a1, EI, out):
+    """Peaks of many runs of one vehicle and mode count.  Runs ``group_start[g]`` to
+    ``group_start[g + 1]`` share bridge, speed, acceleration and dt (arrays indexed by group)."""
     n = kw.shape[1]
     N = Mv2.shape[0] * 2 + n
     na = offs.shape[0]
-    U = np.zeros((2, N))
-    V = np.zeros((2, N))
-    A = np.zeros((2, N))
-    Q = np.zeros((2, na))
+    G = group_start.shape[0] - 1
+    big = 0
+    for g in range(G):
+        big = max(big, group_start[g + 1] - group_start[g])
+    U = np.zeros((big, 2, N))
+    V = np.zeros((big, 2, N))
+    A = np.zeros((big, 2, N))
+    Q = np.zeros((big, 2, na))
     dummy = np.zeros((1, 3, na))
-    for i in range(v0.shape[0]):
-        integrate(method, p1, p2, dt[i], nsteps[i], v0[i], acc[i], L[i], kw[i], Mb[i], Cb[i],
-                  Kb[i], offs, P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof,
-                  irr_kind[i], irr_par[i], dummy, dummy, False, U, V, A, Q, t_cross[i], a1,
-                  EI[i], out[i])
+    for g in range(G):
+        i, j = group_start[g], group_start[g + 1]
+        m = j - i
+        integrate(method, p1, p2, dt[g], nsteps[g], v0[g], acc[g], L[g], kw[g], Mb[g], Cb[g],
+                  Kb[g], offs, P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof,
+                  irr_kind[i:j], irr_par[i:j], dummy, dummy, False, U[:m], V[:m], A[:m], Q[:m],
+                  t_cross[g], a1, EI[g], out[i:j])

@@ -2,7 +2,9 @@
 
 This is the throughput path of parametric studies: the runs share the vehicle, the number of
 modes and the integrator, and may differ in bridge, speed, acceleration, time step and
-(smooth or cosine-dip) surface.  Each run gives the same numbers as ``simulate(...).peaks()``.
+(smooth or cosine-dip) surface.  Runs that also share bridge, speed, acceleration and time step
+have identical matrices at every step, so the kernel marches them together and factorises
+once per step for the group.  Each run gives the same numbers as ``simulate(...).peaks()``.
 """
 
 from __future__ import annotations
@@ -36,37 +38,44 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     None for ``solver.dt``.  Inputs are assumed valid (the pipeline validates them first).
     """
     vm, arr = _prepared(vehicle, gravity)
+    length = vm.length
     n = solver.modes
-    R = len(runs)
-    kw = np.empty((R, n))
-    Mb = np.empty((R, n))
-    Cb = np.empty((R, n))
-    Kb = np.empty((R, n))
-    v0 = np.empty(R)
-    acc = np.empty(R)
-    L = np.empty(R)
-    EI = np.empty(R)
-    dts = np.empty(R)
-    nsteps = np.empty(R, dtype=np.int64)
-    t_cross = np.empty(R)
-    kind = np.zeros(R, dtype=np.int64)
-    par = np.zeros((R, 3))
+    groups: dict = {}
     for i, (bridge, speed, a, irr, dt) in enumerate(runs):
-        s = solver if dt is None or dt == solver.dt else SolverSettings(
+        if not supports(irr):
+            raise ValueError(f"irregularity: the batch path takes smooth or cosine-dip, got {irr!r}")
+        dt = solver.dt if dt is None else float(dt)
+        groups.setdefault((bridge, float(speed), float(a), dt), []).append(i)
+    G = len(groups)
+    order = np.empty(len(runs), dtype=np.int64)
+    start = np.zeros(G + 1, dtype=np.int64)
+    kw, Mb, Cb, Kb = (np.empty((G, n)) for _ in range(4))
+    v0, acc, L, EI, dts, t_cross = (np.empty(G) for _ in range(6))
+    nsteps = np.empty(G, dtype=np.int64)
+    kind = np.zeros(len(runs), dtype=np.int64)
+    par = np.zeros((len(runs), 3))
+    pos = 0
+    for g, ((bridge, speed, a, dt), members) in enumerate(groups.items()):
+        kw[g], Mb[g], Cb[g], Kb[g] = _modal(bridge, n)
+        s = solver if dt == solver.dt else SolverSettings(
             method=solver.method, dt=dt, modes=n, theta=solver.theta, beta=solver.beta,
             gamma=solver.gamma, tail=solver.tail)
-        kw[i], Mb[i], Cb[i], Kb[i] = _modal(bridge, n)
-        t_cross[i], nsteps[i] = time_grid(vm.length, bridge, speed, a, s)
-        v0[i], acc[i], L[i], EI[i], dts[i] = speed, a, bridge.span, bridge.EI, s.dt
-        if isinstance(irr, CosineDip):
-            kind[i] = 1
-            par[i] = irr.depth, irr.length, irr.position
-        elif not supports(irr):
-            raise ValueError(f"irregularity: the batch path takes smooth or cosine-dip, got {irr!r}")
-    out = np.empty((R, len(METRICS)))
+        t_cross[g], nsteps[g] = time_grid(length, bridge, speed, a, s)
+        v0[g], acc[g], L[g], EI[g], dts[g] = speed, a, bridge.span, bridge.EI, dt
+        for i in members:
+            irr = runs[i][3]
+            order[pos] = i
+            if isinstance(irr, CosineDip):
+                kind[pos] = 1
+                par[pos] = irr.depth, irr.length, irr.position
+            pos += 1
+        start[g + 1] = pos
+    out = np.empty((len(runs), len(METRICS)))
     method, p1, p2 = _method(solver)
-    _kernel.batch_peaks(method, p1, p2, dts, nsteps, v0, acc, L, kw, Mb, Cb, Kb, arr["offs"],
+    _kernel.batch_peaks(method, p1, p2, start, dts, nsteps, v0, acc, L, kw, Mb, Cb, Kb, arr["offs"],
                         arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"], arr["pidx"],
                         arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"], arr["Kv2"],
                         arr["cdof"], kind, par, t_cross, arr["a1"], EI, out)
-    return out
+    result = np.empty_like(out)
+    result[order] = out
+    return result

@@ -49,9 +49,15 @@ def _table2_runs(count):
     return [(LOU_ZENG_2007_BRIDGE, SPEED, 0.0, CosineDip(1e-3, float(la), 10.0), None) for la in lengths]
 
 
-def paper_case_ratio(modes, n_fast=2000, n_base=6, repeats=3):
+def _distinct_speed_runs(count):
+    """Paper car, 3 m dip, every run at its own speed (no two runs share matrices)."""
+    return [(LOU_ZENG_2007_BRIDGE, float(v), 0.0, CosineDip(1e-3, 3.0, 10.0), None)
+            for v in np.linspace(24.0, 32.0, count)]
+
+
+def paper_case_ratio(modes, n_fast=2000, n_base=6, repeats=3, shared=True):
     solver = SolverSettings(dt=0.005, modes=modes)
-    runs = _table2_runs(n_fast)
+    runs = _table2_runs(n_fast) if shared else _distinct_speed_runs(n_fast)
     crossing_peaks(LOU_ZENG_2007_CAR, runs[:2], solver)  # compile / load the cache
     t_fast = _best(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver), repeats) / n_fast
     base_runs = runs[:: max(1, n_fast // n_base)][:n_base]
@@ -139,6 +145,13 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
         ratio = tb / tf
         lines.append(f"| n = {n} | {1 / tb:.1f} | {1 / tf:.0f} | {ratio:.0f}x | >= {TARGETS[n]:.0f}x | "
                      f"{'yes' if ratio >= TARGETS[n] else 'no'} |")
+    lines += ["", "The dips of a Table 2 sweep share the speed, so their matrices are equal at every step and "
+              "one factorisation per step serves the whole group. Without that sharing (every run at its own "
+              "speed, 24-32 m/s, 3 m dip) the kernel factorises per run:", "",
+              "| workload | baseline runs/s | fast runs/s | ratio |", "|---|---:|---:|---:|"]
+    for n in (1, 5, 15):
+        tb, tf = paper_case_ratio(n, n_fast=300 if quick else 2000, n_base=3 if quick else 6, shared=False)
+        lines.append(f"| n = {n}, distinct speeds | {1 / tb:.1f} | {1 / tf:.0f} | {tb / tf:.0f}x |")
     lines += ["", "## End to end and large models", "", "| workload | measured | target | met |", "|---|---:|---:|---|"]
     repo = _repo()
     with tempfile.TemporaryDirectory() as tmp:
@@ -158,29 +171,29 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
     steps = int(np.ceil((20.0 + train.matrices().length) / SPEED / 0.001))
     lines.append(f"| 20-car freight train, n = 30, dt = 0.001 s, full crossing ({steps} steps, histories kept) | "
                  f"{t_train:.2f} s per run | <= 1 s | {'yes' if t_train <= 1 else 'no'} |")
-    lines += ["", "## Cost curves (fast path, one core, per run)", ""]
+    lines += ["", "## Cost curves (fast path, one core, per run, every run at its own speed)", ""]
     lines += ["| modes n | 1 | 3 | 5 | 15 | 50 |", "|---|---:|---:|---:|---:|---:|"]
     cells = []
     for n in (1, 3, 5, 15, 50):
-        runs = _table2_runs(100 if quick else 400)
+        runs = _distinct_speed_runs(100 if quick else 400)
         solver = SolverSettings(dt=0.005, modes=n)
         crossing_peaks(LOU_ZENG_2007_CAR, runs[:2], solver)
         cells.append(f"{_best(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver)) / len(runs) * 1e6:.0f} us")
-    lines.append("| paper car, dt = 0.005 s (216 steps) | " + " | ".join(cells) + " |")
+    lines.append("| paper car, dt = 0.005 s (~216 steps) | " + " | ".join(cells) + " |")
     lines += ["", "| cars | 1 | 5 | 20 |", "|---|---:|---:|---:|"]
     cells = []
     for cars in (1, 5, 20):
         tr = Train((LOU_ZENG_2007_CAR,) * cars, gaps=3.0)
-        runs = [(LOU_ZENG_2007_BRIDGE, SPEED, 0.0, None, None)] * (20 if quick else 50)
+        runs = _distinct_speed_runs(20 if quick else 50)
         solver = SolverSettings(dt=0.005, modes=5)
         crossing_peaks(tr, runs[:1], solver)
         t = _best(lambda: crossing_peaks(tr, runs, solver)) / len(runs)
         cells.append(f"{t * 1e6:.0f} us")
     lines.append("| train of paper cars, n = 5, dt = 0.005 s | " + " | ".join(cells) + " |")
-    lines += ["", "| time steps (dt) | 216 (5e-3 s) | 1080 (1e-3 s) | 10800 (1e-4 s) |", "|---|---:|---:|---:|"]
+    lines += ["", "| time steps (dt) | ~216 (5e-3 s) | ~1080 (1e-3 s) | ~10800 (1e-4 s) |", "|---|---:|---:|---:|"]
     cells = []
     for dt in (0.005, 0.001, 0.0001):
-        runs = [(LOU_ZENG_2007_BRIDGE, SPEED, 0.0, None, None)] * (20 if quick else 50)
+        runs = _distinct_speed_runs(20 if quick else 50)
         solver = SolverSettings(dt=dt, modes=5)
         crossing_peaks(LOU_ZENG_2007_CAR, runs[:1], solver)
         cells.append(f"{_best(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver)) / len(runs) * 1e6:.0f} us")
