@@ -49,7 +49,7 @@ def test_batch_peaks_equal_single_runs(method):
     """The batch path (runs grouped by shared matrices) gives simulate(...).peaks() per run."""
     from vbi_study import Bridge
     from vbi_study.batch import crossing_peaks
-    from vbi_study.response import METRICS
+    from vbi_study.response import ALL_METRICS, METRICS
 
     soft = Bridge(span=24.0, E=2.943e10, I=3.0, mass=3.0e4, damping_ratio=0.01)
     runs = []
@@ -60,12 +60,18 @@ def test_batch_peaks_equal_single_runs(method):
     runs.append((LOU_ZENG_2007_BRIDGE, 30.0, -0.8, CosineDip(1e-3, 2.0, 5.0), 0.002))
     s = SolverSettings(method=method, modes=4, dt=0.004)
     got = crossing_peaks(LOU_ZENG_2007_CAR, runs, s)
-    for row, (br, v, a, irr, dt) in zip(got, runs):
-        sd = SolverSettings(method=method, modes=4, dt=dt or 0.004)
-        ref = simulate(LOU_ZENG_2007_CAR, br, v, acceleration=a, irregularity=irr, solver=sd,
-                       check_resolution=False).peaks()
-        for m, x in zip(METRICS, row):
-            assert x == pytest.approx(ref[m], rel=1e-10, abs=0), m
+    assert got.shape == (len(runs), len(METRICS))
+    train = Train((LOU_ZENG_2007_CAR, MovingForces((0.0, 3.0), (1e5, 1e5)), LOU_ZENG_2007_CAR), gaps=3.0)
+    for veh in (LOU_ZENG_2007_CAR, train):
+        ext = crossing_peaks(veh, runs, s, extended=True)
+        for i, (row, (br, v, a, irr, dt)) in enumerate(zip(ext, runs)):
+            sd = SolverSettings(method=method, modes=4, dt=dt or 0.004)
+            ref = simulate(veh, br, v, acceleration=a, irregularity=irr, solver=sd,
+                           check_resolution=False).peaks()
+            for m, x in zip(ALL_METRICS, row):
+                assert x == pytest.approx(ref[m], rel=1e-10, abs=0), m
+            if veh is LOU_ZENG_2007_CAR:
+                assert np.array_equal(got[i], row[:len(METRICS)])
     # moving forces: car metrics are NaN
     f = crossing_peaks(MovingForces((0.0, 3.0), (1e5, 1e5)), runs[:2], s)
     assert np.all(np.isnan(f[:, :4])) and np.all(f[:, 4:] > 0)

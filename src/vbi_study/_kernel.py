@@ -75,7 +75,7 @@ def _lu_solve(E, piv, b, n):
 @njit(cache=True, error_model="numpy")
 def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
               pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-              record, U, V, Acc, Q, t_cross, a1, EI, peaks):
+              record, U, V, Acc, Q, t_cross, a1, EI, peaks, all_axles):
     """March ``nsteps`` steps of Wilson-theta (method 0, p1 = theta) or Newmark (method 1,
     p1 = beta, p2 = gamma) from rest, for a group of runs that share every matrix.
 
@@ -83,8 +83,10 @@ def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, M
     position``, 2 samples ``rr_e``/``rr_o`` of shape (steps, 3, n_axles), one run only),
     state ``U, V, Acc[r]`` of shape (nsteps+1, N) with ``record`` or (2, N) ring buffers
     otherwise (then, with Wilson-theta, only the contact force of axle ``a1`` is computed),
-    contact forces ``Q[r]`` and ``peaks[r]`` (7,), the standard metrics over the crossing
-    window ``t <= t_cross`` (car metrics of the first car, contact force of axle ``a1``)."""
+    contact forces ``Q[r]`` and ``peaks[r]`` (10,) over the crossing window ``t <= t_cross``:
+    the seven standard metrics (car metrics of the first car, contact force of axle ``a1``),
+    then the contact-force minimum and maximum over every wheelset on the span and the largest
+    car-body acceleration of any car (these three need ``record`` or ``all_axles``)."""
     n = kw.shape[0]
     N = U.shape[2]
     na = offs.shape[0]
@@ -96,15 +98,16 @@ def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, M
     ipiv = np.zeros(max(n, kmax), dtype=np.int64)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
+    full_out = record or all_axles
     _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
            pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar)
+           full_out, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
 def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
            pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-           record, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar):
+           full_out, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar):
     """The step loop of :func:`integrate`; every work array is a view of ``work``.
 
     Step ``k = -1`` is the initial state (acceleration from ``M(0) a = F(0)``).  For each step
@@ -118,6 +121,7 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
     ncar = cdof.shape[0]
     nd = N - n
     kmax = na + 2 * ncar
+    record = U.shape[1] > 2 or nsteps < 2  # full histories, else two-row ring buffers
     o = 0
     phi = work[o:o + na * n].reshape((na, n)); o += na * n
     dphi = work[o:o + na * n].reshape((na, n)); o += na * n
@@ -153,10 +157,10 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
     for j in range(n):
         mid[j] = np.sin(kw[j] * 0.5 * L)
     for ir in range(NR):
-        for i in range(7):
+        for i in range(10):
             peaks[ir, i] = -np.inf
         if ncar == 0:
-            for i in range(4):
+            for i in (0, 1, 2, 3, 7, 8, 9):
                 peaks[ir, i] = np.nan
     t_end = t_cross * (1.0 + 1e-12)
 
@@ -211,7 +215,7 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                 row = k + 1
             # Only the output level of Wilson's peaks-only mode is partial: there the contact
             # force is needed at wheelset a1 alone, so only its bogie's axles are evaluated.
-            full = record or k < 0 or level == 0
+            full = full_out or k < 0 or level == 0
             if full:
                 lo, hi = 0, na
             elif ncar == 0:
@@ -506,6 +510,16 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                     # ---- peaks over the crossing window --------------------------------------
                     if (k + 1) * dt <= t_end:
                         if ncar > 0:
+                            for c in range(ncar):
+                                if abs(Acc[ir, i1, cdof[c]]) > peaks[ir, 9]:
+                                    peaks[ir, 9] = abs(Acc[ir, i1, cdof[c]])
+                            if full:
+                                for a in range(na):
+                                    if act[a] and adof[a] >= 0:
+                                        if -Q[ir, i1, a] > peaks[ir, 7]:
+                                            peaks[ir, 7] = -Q[ir, i1, a]
+                                        if Q[ir, i1, a] > peaks[ir, 8]:
+                                            peaks[ir, 8] = Q[ir, i1, a]
                             if U[ir, i1, 0] > peaks[ir, 0]:
                                 peaks[ir, 0] = U[ir, i1, 0]
                             if abs(Acc[ir, i1, 0]) > peaks[ir, 1]:
@@ -533,17 +547,18 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
         k += 1
     if ncar > 0:
         for ir in range(NR):
-            if peaks[ir, 3] == -np.inf:  # the axle never reached the span
-                peaks[ir, 2] = np.nan
-                peaks[ir, 3] = np.nan
-            else:
-                peaks[ir, 2] = -peaks[ir, 2]
+            for lo_, hi_ in ((2, 3), (7, 8)):
+                if peaks[ir, hi_] == -np.inf:  # never on the span, or not computed
+                    peaks[ir, lo_] = np.nan
+                    peaks[ir, hi_] = np.nan
+                else:
+                    peaks[ir, lo_] = -peaks[ir, lo_]
 
 
 @njit(cache=True, error_model="numpy")
 def batch_peaks(method, p1, p2, group_start, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P,
                 Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par,
-                t_cross, a1, EI, out):
+                t_cross, a1, EI, out, all_axles):
     """Peaks of many runs of one vehicle and mode count.  Runs ``group_start[g]`` to
     ``group_start[g + 1]`` share bridge, speed, acceleration and dt (arrays indexed by group)."""
     n = kw.shape[1]
@@ -564,4 +579,4 @@ def batch_peaks(method, p1, p2, group_start, dt, nsteps, v0, acc, L, kw, Mb, Cb,
         integrate(method, p1, p2, dt[g], nsteps[g], v0[g], acc[g], L[g], kw[g], Mb[g], Cb[g],
                   Kb[g], offs, P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof,
                   irr_kind[i:j], irr_par[i:j], dummy, dummy, False, U[:m], V[:m], A[:m], Q[:m],
-                  t_cross[g], a1, EI[g], out[i:j])
+                  t_cross[g], a1, EI[g], out[i:j], all_axles)

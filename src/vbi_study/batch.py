@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _kernel
 from .irregularity import CosineDip, Smooth
-from .response import METRICS
+from .response import ALL_METRICS, METRICS, static_metrics
 from .simulation import SolverSettings, _method, _prepared, time_grid
 from .vehicles import GRAVITY
 
@@ -31,8 +31,11 @@ def supports(irregularity) -> bool:
     return irregularity is None or isinstance(irregularity, (Smooth, CosineDip))
 
 
-def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY) -> np.ndarray:
-    """Peaks (rows in the order of :data:`~vbi_study.response.METRICS`) of each run.
+def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY,
+                   extended: bool = False) -> np.ndarray:
+    """Peaks of each run: columns :data:`~vbi_study.response.METRICS` (the paper's seven), or
+    with ``extended`` :data:`~vbi_study.response.ALL_METRICS` (contact-force extremes over
+    every wheelset, all-car acceleration, static peaks and dynamic amplification).
 
     ``runs`` is a sequence of ``(bridge, speed, acceleration, irregularity, dt)``; ``dt`` may be
     None for ``solver.dt``.  Inputs are assumed valid (the pipeline validates them first).
@@ -70,12 +73,22 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
                 par[pos] = irr.depth, irr.length, irr.position
             pos += 1
         start[g + 1] = pos
-    out = np.empty((len(runs), len(METRICS)))
+    out = np.empty((len(runs), 10))
     method, p1, p2 = _method(solver)
     _kernel.batch_peaks(method, p1, p2, start, dts, nsteps, v0, acc, L, kw, Mb, Cb, Kb, arr["offs"],
                         arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"], arr["pidx"],
                         arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"], arr["Kv2"],
-                        arr["cdof"], kind, par, t_cross, arr["a1"], EI, out)
+                        arr["cdof"], kind, par, t_cross, arr["a1"], EI, out, extended)
     result = np.empty_like(out)
     result[order] = out
-    return result
+    if not extended:
+        return result[:, :len(METRICS)]
+    full = np.empty((len(runs), len(ALL_METRICS)))
+    full[:, :10] = result
+    for i, (bridge, *_rest) in enumerate(runs):
+        st = static_metrics(arr["offs"], arr["P"], bridge)
+        full[i, 10] = st["bridge_mid_disp_static"]
+        full[i, 11] = st["bridge_mid_moment_static"]
+    full[:, 12] = full[:, 4] / full[:, 10]
+    full[:, 13] = full[:, 6] / full[:, 11]
+    return full

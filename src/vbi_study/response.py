@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bridge import Bridge, check_section
+from .static import static_midspan_peaks
 
 #: Names of the standard peak metrics (the summary contract of the pipeline).
 METRICS = (
@@ -26,11 +27,28 @@ METRICS = (
     "bridge_mid_moment_max",
 )
 
+#: Metrics beyond the paper's: contact-force extremes over every wheelset, the largest car-body
+#: acceleration of any car, the static midspan peaks of the same loads and the dynamic
+#: amplification (dynamic peak over static peak).
+EXTRA_METRICS = (
+    "contact_force_min",
+    "contact_force_max",
+    "car_acc_max_all",
+    "bridge_mid_disp_static",
+    "bridge_mid_moment_static",
+    "daf_disp",
+    "daf_moment",
+)
+
+ALL_METRICS = METRICS + EXTRA_METRICS
+
 #: Units of the standard metrics.
 METRIC_UNITS = {
     "car_disp_max": "m", "car_acc_max": "m/s2", "contact_force_w1_min": "N",
     "contact_force_w1_max": "N", "bridge_mid_disp_max": "m", "bridge_mid_acc_max": "m/s2",
-    "bridge_mid_moment_max": "N*m",
+    "bridge_mid_moment_max": "N*m", "contact_force_min": "N", "contact_force_max": "N",
+    "car_acc_max_all": "m/s2", "bridge_mid_disp_static": "m", "bridge_mid_moment_static": "N*m",
+    "daf_disp": "-", "daf_moment": "-",
 }
 
 
@@ -141,21 +159,33 @@ class Response:
             return np.ones_like(self.t, dtype=bool)
         return self.t <= self.crossing_time * (1.0 + 1e-12)
 
+    def car_axles(self) -> np.ndarray:
+        """Boolean mask of the axles that are wheelsets of cars (not moving forces)."""
+        mask = np.zeros(len(self.axle_offsets), dtype=bool)
+        for a0, d in zip(self.vehicle_first_axle, self.vehicle_first_dof):
+            if d >= 0:
+                mask[a0:a0 + 4] = True
+        return mask
+
     def peaks(self, include_tail: bool = False) -> dict:
-        """The standard metrics (see :data:`METRICS`) over the crossing window.
+        """The standard metrics (:data:`METRICS`, then :data:`EXTRA_METRICS`) over the crossing
+        window.
 
         ``contact_force_w1_*`` is the rear wheelset of the rear bogie of the leading car, while
-        it is on the span.  Car metrics and contact forces are NaN for moving forces.
+        it is on the span; ``contact_force_min/max`` cover every wheelset on the span.  Car
+        metrics and contact forces are NaN for moving forces.  ``daf_*`` divide the dynamic
+        midspan peaks by the static ones of the same loads (exact beam theory).
         """
         w = self.window(include_tail)
         out = {}
         has_car = any(d >= 0 for d in self.vehicle_first_dof)
+        on = self.on_span()
         if has_car:
             out["car_disp_max"] = float(np.max(self.car_displacement()[w]))
             out["car_acc_max"] = float(np.max(np.abs(self.car_acceleration()[w])))
             first_car = next(k for k, d in enumerate(self.vehicle_first_dof) if d >= 0)
             a1 = self.vehicle_first_axle[first_car]
-            m = w & self.on_span()[:, a1]
+            m = w & on[:, a1]
             f = self.contact[m, a1]
             out["contact_force_w1_min"] = float(f.min()) if f.size else np.nan
             out["contact_force_w1_max"] = float(f.max()) if f.size else np.nan
@@ -165,6 +195,23 @@ class Response:
         out["bridge_mid_disp_max"] = float(np.max(self.deflection()[w]))
         out["bridge_mid_acc_max"] = float(np.max(np.abs(self.beam_acceleration()[w])))
         out["bridge_mid_moment_max"] = float(np.max(self.moment()[w]))
+        out.update(self._extra(w, on, has_car))
+        return out
+
+    def _extra(self, w, on, has_car) -> dict:
+        out = {}
+        if has_car:
+            sel = on[w][:, self.car_axles()]
+            f = self.contact[w][:, self.car_axles()][sel]
+            out["contact_force_min"] = float(f.min()) if f.size else np.nan
+            out["contact_force_max"] = float(f.max()) if f.size else np.nan
+            dofs = [d for d in self.vehicle_first_dof if d >= 0]
+            out["car_acc_max_all"] = float(np.max(np.abs(self.qdd[w][:, dofs])))
+        else:
+            out["contact_force_min"] = out["contact_force_max"] = out["car_acc_max_all"] = np.nan
+        out.update(static_metrics(self.axle_offsets, self.static_loads, self.bridge))
+        out["daf_disp"] = float(np.max(self.deflection()[w])) / out["bridge_mid_disp_static"]
+        out["daf_moment"] = float(np.max(self.moment()[w])) / out["bridge_mid_moment_static"]
         return out
 
     def histories(self) -> dict:
@@ -185,3 +232,14 @@ class Response:
 
         h = self.histories()
         return pd.DataFrame(h).set_index("t")
+
+
+def static_metrics(offsets, loads, bridge: Bridge, out_dyn=(None, None)) -> dict:
+    """``bridge_mid_disp_static`` and ``bridge_mid_moment_static`` of the same loads; with
+    ``out_dyn = (disp_max, moment_max)`` also the dynamic amplifications."""
+    y, m = static_midspan_peaks(offsets, loads, bridge.span, bridge.EI)
+    out = {"bridge_mid_disp_static": y, "bridge_mid_moment_static": m}
+    if out_dyn[0] is not None:
+        out["daf_disp"] = out_dyn[0] / y
+        out["daf_moment"] = out_dyn[1] / m
+    return out

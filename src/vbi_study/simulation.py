@@ -232,12 +232,12 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
     A = np.empty((1, nsteps + 1, N))
     Q = np.empty((1, nsteps + 1, na))
     method, p1, p2 = _method(solver)
-    peaks = np.empty((1, 7))
+    peaks = np.empty((1, 10))
     _kernel.integrate(method, p1, p2, dt, nsteps, speed, acceleration, bridge.span, kw, Mb, Cb, Kb,
                       arr["offs"], arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"],
                       arr["pidx"], arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"],
                       arr["Kv2"], arr["cdof"], np.array([kind]), par[None, :], rr_e, rr_o, True,
-                      U, V, A, Q, t_cross, arr["a1"], bridge.EI, peaks)
+                      U, V, A, Q, t_cross, arr["a1"], bridge.EI, peaks, True)
     U, V, A, Q = U[0], V[0], A[0], Q[0]
     return Response(t=times, q=U, qd=V, qdd=A, contact=Q, bridge=bridge, modes=n,
                     n_vehicle_dof=vm.n_dof, axle_offsets=arr["offs"], speed=speed,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..response import METRICS
+from ..response import ALL_METRICS, METRICS
 from .store import Store, provenance
 
 FLUSH_SECONDS = 5.0
@@ -74,7 +74,7 @@ def run_one(run_id: str, case: dict, histories: bool):
             cols.update({k: pa.array(np.asarray(v, dtype=float)) for k, v in h.items()})
             hist = pa.table(cols)
     except Exception as exc:  # recorded, the study goes on
-        row.update({m: math.nan for m in METRICS})
+        row.update({m: math.nan for m in ALL_METRICS})
         row["status"] = "failed"
         row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
         row["warnings"] = ""
@@ -84,7 +84,7 @@ def run_one(run_id: str, case: dict, histories: bool):
 
 
 def _failed(run_id, exc):
-    row = {"run_id": run_id, **{m: math.nan for m in METRICS}, "status": "failed",
+    row = {"run_id": run_id, **{m: math.nan for m in ALL_METRICS}, "status": "failed",
            "error": f"{type(exc).__name__}: {exc}".splitlines()[0], "warnings": "", "n_steps": 0,
            "elapsed_s": 0.0}
     return row, None
@@ -142,10 +142,10 @@ def run_peaks_batch(items):
                 out.append(_failed(rid, exc))
         if not runs:
             continue
-        peaks = crossing_peaks(vehicle, runs, solver, gravity)
+        peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True)
         each = (time.perf_counter() - t0) / len(runs)
         for (rid, warn, nsteps), p in zip(ok, peaks):
-            row = {"run_id": rid, **dict(zip(METRICS, map(float, p))), "status": "ok", "error": "",
+            row = {"run_id": rid, **dict(zip(ALL_METRICS, map(float, p))), "status": "ok", "error": "",
                    "warnings": warn, "n_steps": int(nsteps), "elapsed_s": each}
             out.append((row, None))
     return out
