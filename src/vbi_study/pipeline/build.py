@@ -56,12 +56,34 @@ def build_bridge(spec: dict) -> Bridge:
                   damping_constant=spec.get("damping_constant", 0.0))
 
 
-def build_irregularity(spec: dict, bridge: Bridge, vehicle_length: float):
+def profile_from_csv(path):
+    """A sampled profile from a CSV with columns ``x`` [m] and ``r`` [m] (header required)."""
+    from ..irregularity import SampledProfile
+
+    p = Path(path)
+    try:
+        rows = list(csv.DictReader(p.open()))
+        x = [float(r["x"]) for r in rows]
+        r = [float(r["r"]) for r in rows]
+    except OSError as exc:
+        raise ValueError(f"irregularity.path cannot read {path!r}: {exc.strerror}") from None
+    except (KeyError, ValueError):
+        raise ValueError(f"irregularity.path {path!r} needs numeric columns 'x' and 'r'") from None
+    return SampledProfile(x, r, label=p.name)
+
+
+def build_irregularity(spec: dict, bridge: Bridge, vehicle_length: float, cost: float = 0.0):
     kind = spec["kind"]
     if kind == "smooth":
         return Smooth()
     if kind == "cosine-dip":
         return CosineDip(depth=spec["depth"], length=spec["length"], position=spec["position"])
+    if kind == "random":
+        from .randomtrack import build_random
+
+        return build_random(spec, -vehicle_length - 5.0, bridge.span + 5.0, cost)
+    if kind == "profile-csv":
+        return profile_from_csv(spec["path"])
     raise ValueError(f"irregularity.kind unsupported {kind!r}")
 
 
@@ -75,8 +97,13 @@ def build_models(case: dict) -> dict:
     s = case["solver"]
     solver = SolverSettings(method=s["method"], dt=s["dt"], modes=s["modes"], theta=s["theta"],
                             beta=s["beta"], gamma=s["gamma"], tail=s["tail"])
-    length = vehicle.matrices().length
-    irregularity = build_irregularity(case["irregularity"], bridge, length)
+    vm = vehicle.matrices()
+    length = vm.length
+    cost = 0.0
+    if case["irregularity"]["kind"] == "random":
+        steps = (bridge.span + length) / max(case["speed"], 1e-9) / solver.dt + solver.tail / solver.dt
+        cost = steps * vm.n_axles * case["irregularity"].get("components", 1000)
+    irregularity = build_irregularity(case["irregularity"], bridge, length, cost)
     return dict(vehicle=vehicle, bridge=bridge, speed=case["speed"],
                 acceleration=case["acceleration"], irregularity=irregularity, solver=solver,
                 gravity=case["gravity"])

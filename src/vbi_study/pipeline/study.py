@@ -43,7 +43,7 @@ SCHEMA = {
                 "path": STRING, "count": INTEGER},
     "bridge": {"preset": STRING, "span": NUMBER, "E": NUMBER, "I": NUMBER, "mass": NUMBER,
                "damping_ratio": NUMBER, "damping_constant": NUMBER, "damping": STRING,
-               "type": STRING, "track": STRING},
+               "type": STRING, "track": STRING, "additional_damping": BOOL},
     "speed": NUMBER,
     "acceleration": NUMBER,
     "irregularity": {"kind": STRING, "depth": NUMBER, "length": NUMBER, "position": NUMBER,
@@ -336,6 +336,7 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
 
 def resolve_bridge(spec: dict, err) -> dict:
     spec = dict(spec)
+    user_ratio = "damping_ratio" in spec
     if "preset" in spec:
         name = spec.pop("preset")
         if name not in presets.BRIDGE_PRESETS:
@@ -349,6 +350,29 @@ def resolve_bridge(spec: dict, err) -> dict:
     for k in ("span", "E", "I", "mass"):
         if k not in spec:
             err(f"bridge.{k}", "missing")
+    if "damping" in spec:
+        from ..design import DAMPING_TABLE_6_6, additional_damping, damping_ratio_table_6_6
+
+        if spec["damping"] != "en1991-table-6.6":
+            err("bridge.damping", f"the only damping rule is 'en1991-table-6.6', got {spec['damping']!r}")
+        if user_ratio:
+            err("bridge.damping_ratio", "give either damping_ratio or damping: en1991-table-6.6")
+        kind = spec.get("type")
+        if kind not in DAMPING_TABLE_6_6:
+            close = difflib.get_close_matches(str(kind), list(DAMPING_TABLE_6_6), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            err("bridge.type", f"expected one of {', '.join(DAMPING_TABLE_6_6)}, got {kind!r}{hint}")
+        if not (_is_number(spec["span"]) and spec["span"] > 0):
+            err("bridge.span", f"must be positive, got {spec['span']!r}")
+        z = damping_ratio_table_6_6(spec["span"], kind)
+        if spec.get("additional_damping"):
+            z += additional_damping(spec["span"])
+        spec["damping_ratio"] = z
+    elif "type" in spec or "additional_damping" in spec:
+        err("bridge.type", "needs damping: en1991-table-6.6")
+    if spec.get("track", "ballasted") not in ("ballasted", "direct-fastened"):
+        err("bridge.track", f"expected ballasted or direct-fastened, got {spec['track']!r}")
+    spec.setdefault("track", "ballasted")
     spec.setdefault("damping_ratio", 0.0)
     spec.setdefault("damping_constant", 0.0)
     return spec

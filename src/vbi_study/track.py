@@ -1,0 +1,138 @@
+"""Random vertical track irregularity: spectra and the sum-of-cosines generator.
+
+Spectra (one-sided in the spatial circular frequency ``Omega`` [rad/m]; the variance of the
+profile is the integral of ``S`` over ``Omega``), as collected in the project's reference notes
+(verify against the sources before design use):
+
+* FRA classes 1-6, ``S(Omega) = k A_v Omega_c^2 / (Omega^2 (Omega^2 + Omega_c^2))`` with
+  ``k = 0.25``, ``Omega_c = 0.8245 rad/m`` and ``A_v`` in cm^2 rad/m (converted to m^2 here),
+  defined for wavelengths 1.524-304.8 m;
+* German high-speed spectra (ORE B176), ``S = A_v Omega_c^2 / ((Omega^2 + Omega_r^2)(Omega^2 +
+  Omega_c^2))``, ``Omega_c = 0.8246``, ``Omega_r = 0.0206`` rad/m, ``A_v = 4.032e-7`` (low
+  interference) or ``1.080e-6`` (high interference) m rad.
+
+The generator (Shinozuka's spectral representation) sums ``N`` cosines at equally spaced
+``Omega_k`` across the band, ``r(x) = sum sqrt(2 S(Omega_k) dOmega) cos(Omega_k x + phi_k)``,
+with phases drawn from ``numpy.random.default_rng(seed)``; ``r'`` and ``r''`` are the exact
+derivatives of the same sum.  The same seed always gives the same profile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validate import integer_at_least, positive
+
+FRA_AV_CM2 = {1: 1.2107, 2: 1.0181, 3: 0.6816, 4: 0.5376, 5: 0.2095, 6: 0.0339}
+FRA_OMEGA_C = 0.8245
+FRA_K = 0.25
+FRA_BAND = (1.524, 304.8)  # wavelengths [m]
+GERMAN_AV = {"german-low": 4.032e-7, "german-high": 1.080e-6}
+GERMAN_OMEGA_C = 0.8246
+GERMAN_OMEGA_R = 0.0206
+GERMAN_BAND = (1.0, 150.0)  # widest of the usual bands (1-80 m, 3-150 m)
+
+
+@dataclass(frozen=True)
+class TrackSpectrum:
+    """A vertical-profile PSD: ``name`` is ``fra`` (with ``track_class`` 1-6), ``german-low`` or
+    ``german-high``."""
+
+    name: str
+    track_class: int | None = None
+
+    def __post_init__(self):
+        if self.name == "fra":
+            if self.track_class not in FRA_AV_CM2:
+                raise ValueError(f"irregularity.class must be an FRA class 1..6, got {self.track_class!r}")
+        elif self.name not in GERMAN_AV:
+            raise ValueError(f"irregularity.spectrum must be fra, german-low or german-high, got {self.name!r}")
+
+    @property
+    def valid_band(self) -> tuple[float, float]:
+        """Wavelength range [m] over which the spectrum is defined."""
+        return FRA_BAND if self.name == "fra" else GERMAN_BAND
+
+    def __call__(self, omega):
+        """PSD [m^2 / (rad/m)] at ``omega`` [rad/m]."""
+        w = np.asarray(omega, dtype=float)
+        if self.name == "fra":
+            av = FRA_AV_CM2[self.track_class] * 1e-4
+            return FRA_K * av * FRA_OMEGA_C**2 / (w**2 * (w**2 + FRA_OMEGA_C**2))
+        av = GERMAN_AV[self.name]
+        return av * GERMAN_OMEGA_C**2 / ((w**2 + GERMAN_OMEGA_R**2) * (w**2 + GERMAN_OMEGA_C**2))
+
+    def variance(self, band) -> float:
+        """``integral of S dOmega`` over the wavelength ``band`` [m] (the profile variance)."""
+        from scipy.integrate import quad
+
+        lo, hi = 2 * np.pi / band[1], 2 * np.pi / band[0]
+        return quad(self, lo, hi, limit=200)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class RandomProfile:
+    """A profile drawn from ``spectrum`` over the wavelength ``band`` (min, max) [m] with
+    ``components`` cosines and ``seed``.  ``offset`` shifts the profile along the track [m]."""
+
+    spectrum: TrackSpectrum
+    band: tuple
+    components: int = 2000
+    seed: int = 0
+    omega: np.ndarray = field(default=None, repr=False)
+    amplitude: np.ndarray = field(default=None, repr=False)
+    phase: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        lo_w, hi_w = (positive("irregularity.band", b) for b in self.band)
+        if not lo_w < hi_w:
+            raise ValueError(f"irregularity.band must be [shortest, longest] wavelength, got {list(self.band)}")
+        vlo, vhi = self.spectrum.valid_band
+        if lo_w < vlo * (1 - 1e-9) or hi_w > vhi * (1 + 1e-9):
+            raise ValueError(f"irregularity.band {list(self.band)} m lies outside the {self.spectrum.name} "
+                             f"spectrum's range [{vlo}, {vhi}] m")
+        n = integer_at_least("irregularity.components", self.components, 1)
+        seed = integer_at_least("irregularity.seed", self.seed, 0)
+        w_lo, w_hi = 2 * np.pi / hi_w, 2 * np.pi / lo_w
+        dw = (w_hi - w_lo) / n
+        omega = w_lo + (np.arange(n) + 0.5) * dw
+        rng = np.random.default_rng(seed)
+        object.__setattr__(self, "band", (lo_w, hi_w))
+        object.__setattr__(self, "omega", omega)
+        object.__setattr__(self, "amplitude", np.sqrt(2.0 * self.spectrum(omega) * dw))
+        object.__setattr__(self, "phase", rng.uniform(0.0, 2 * np.pi, n))
+
+    @property
+    def shortest_wavelength(self) -> float:
+        return float(self.band[0])
+
+    @property
+    def target_variance(self) -> float:
+        """Variance of the sum of cosines, ``sum a_k^2 / 2`` (the band integral of S, discretised)."""
+        return float(np.sum(self.amplitude**2) / 2)
+
+    def evaluate(self, x, chunk: int = 200_000):
+        """``r, r', r''`` at ``x`` (any shape), summed exactly over the components."""
+        x = np.asarray(x, dtype=float)
+        flat = x.ravel()
+        out = [np.empty_like(flat) for _ in range(3)]
+        w, a, p = self.omega, self.amplitude, self.phase
+        step = max(1, chunk // len(w))
+        for i in range(0, flat.size, step):
+            arg = np.multiply.outer(flat[i:i + step], w) + p
+            c, s = np.cos(arg), np.sin(arg)
+            out[0][i:i + step] = c @ a
+            out[1][i:i + step] = -(s @ (a * w))
+            out[2][i:i + step] = -(c @ (a * w * w))
+        return tuple(o.reshape(x.shape) for o in out)
+
+    def sampled(self, x0: float, x1: float, step: float | None = None):
+        """A :class:`~vbi_study.irregularity.SampledProfile` of this profile on [x0, x1] with a
+        step of at most a twentieth of the shortest wavelength (cheap for long trains)."""
+        from .irregularity import SampledProfile
+
+        h = step or self.band[0] / 20.0
+        xs = np.linspace(x0, x1, int(np.ceil((x1 - x0) / h)) + 1)
+        return SampledProfile(xs, self.evaluate(xs)[0], label=f"{self.spectrum.name}", seed=self.seed)
