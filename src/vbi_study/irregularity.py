@@ -97,12 +97,18 @@ class SampledProfile:
         object.__setattr__(self, "_spline", CubicSpline(x, r))
 
     def evaluate(self, x):
+        """r, r' and r'' of the spline (piecewise cubic, so r'' is continuous)."""
         x = np.asarray(x, dtype=float)
-        s = self._spline
-        inside = (x >= self.x[0]) & (x <= self.x[-1])
-        xc = np.clip(x, self.x[0], self.x[-1])
-        return (np.where(inside, s(xc), 0.0), np.where(inside, s(xc, 1), 0.0),
-                np.where(inside, s(xc, 2), 0.0))
+        knots = self.x
+        c = self._spline.c  # (4, m): r = c0 d^3 + c1 d^2 + c2 d + c3 on [x_i, x_i+1]
+        inside = (x >= knots[0]) & (x <= knots[-1])
+        i = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
+        d = np.where(inside, x - knots[i], 0.0)
+        c0, c1, c2, c3 = c[0, i], c[1, i], c[2, i], c[3, i]
+        r = ((c0 * d + c1) * d + c2) * d + c3
+        r1 = (3.0 * c0 * d + 2.0 * c1) * d + c2
+        r2 = 6.0 * c0 * d + 2.0 * c1
+        return np.where(inside, r, 0.0), np.where(inside, r1, 0.0), np.where(inside, r2, 0.0)
 
     @property
     def shortest_wavelength(self) -> float:

@@ -113,20 +113,23 @@ class RandomProfile:
         """Variance of the sum of cosines, ``sum a_k^2 / 2`` (the band integral of S, discretised)."""
         return float(np.sum(self.amplitude**2) / 2)
 
-    def evaluate(self, x, chunk: int = 200_000):
-        """``r, r', r''`` at ``x`` (any shape), summed exactly over the components."""
+    def evaluate(self, x, chunk: int = 200_000, derivatives: bool = True):
+        """r, r' and r'' at x (any shape), summed exactly over the components (r alone with
+        derivatives=False)."""
         x = np.asarray(x, dtype=float)
         flat = x.ravel()
-        out = [np.empty_like(flat) for _ in range(3)]
+        out = [np.empty_like(flat) for _ in range(3 if derivatives else 1)]
         w, a, p = self.omega, self.amplitude, self.phase
         step = max(1, chunk // len(w))
         for i in range(0, flat.size, step):
             arg = np.multiply.outer(flat[i:i + step], w) + p
-            c, s = np.cos(arg), np.sin(arg)
+            c = np.cos(arg)
             out[0][i:i + step] = c @ a
-            out[1][i:i + step] = -(s @ (a * w))
-            out[2][i:i + step] = -(c @ (a * w * w))
-        return tuple(o.reshape(x.shape) for o in out)
+            if derivatives:
+                out[1][i:i + step] = -(np.sin(arg) @ (a * w))
+                out[2][i:i + step] = -(c @ (a * w * w))
+        res = tuple(o.reshape(x.shape) for o in out)
+        return res if derivatives else res[0]
 
     def sampled(self, x0: float, x1: float, step: float | None = None):
         """A :class:`~vbi_study.irregularity.SampledProfile` of this profile on [x0, x1] with a
@@ -135,4 +138,5 @@ class RandomProfile:
 
         h = step or self.band[0] / 20.0
         xs = np.linspace(x0, x1, int(np.ceil((x1 - x0) / h)) + 1)
-        return SampledProfile(xs, self.evaluate(xs)[0], label=f"{self.spectrum.name}", seed=self.seed)
+        return SampledProfile(xs, self.evaluate(xs, derivatives=False), label=f"{self.spectrum.name}",
+                              seed=self.seed)

@@ -108,7 +108,10 @@ def _where(pairs):
 @click.option("--format", "fmt", type=click.Choice(["text", "markdown", "csv", "latex"]), default="text")
 @click.option("--reference", default=None, help="Reference table (paper-table1, paper-table2 or a CSV).")
 @click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
-def table(result, by, fmt, reference, where):
+@click.option("--metrics", default=None, help="Comma-separated metrics (default: the paper's seven).")
+@click.option("--percentiles", default="5,50,95", show_default=True,
+              help="Percentiles across seeds for Monte-Carlo studies.")
+def table(result, by, fmt, reference, where, metrics, percentiles):
     """Print a paper-style table of a stored study RESULT (results/<name>)."""
     from .store import Store
     from .tables import build_table, load_summary, read_reference, render
@@ -119,7 +122,14 @@ def table(result, by, fmt, reference, where):
             ref_spec = (Store(Path(result)).read_manifest().get("reference") or {})
             reference = ref_spec.get("table")
         ref = read_reference(reference) if reference else None
-        click.echo(render(build_table(df, by, reference=ref), fmt, by), nl=False)
+        from ..response import ALL_METRICS, METRICS
+
+        mlist = tuple(metrics.split(",")) if metrics else METRICS
+        unknown = [m for m in mlist if m not in ALL_METRICS]
+        if unknown:
+            _fail(f"--metrics: unknown metric {unknown[0]!r}; choose from {', '.join(ALL_METRICS)}")
+        pct = tuple(float(p) for p in percentiles.split(",") if p.strip())
+        click.echo(render(build_table(df, by, mlist, reference=ref, percentiles=pct), fmt, by), nl=False)
     except ValueError as exc:
         _fail(str(exc))
 
@@ -132,19 +142,44 @@ def table(result, by, fmt, reference, where):
 @click.option("--x", "x", default=None, help="Draw metric-vs-parameter curves against this column.")
 @click.option("--y", "y", default=None, help="Comma-separated metrics for --x curves.")
 @click.option("--hue", default=None, help="Column giving one curve per value (with --x).")
+@click.option("--envelope", is_flag=True, help="Metric envelopes against speed with limits and resonances.")
 @click.option("--output", "-o", default=None, type=click.Path(dir_okay=False), help="PNG file.")
-def plot(result, run_id, channels, x, y, hue, output):
+def plot(result, run_id, channels, x, y, hue, envelope, output):
     """Draw time histories (paper Figs. 3-6) or metric curves from stored results (PNG)."""
     from . import plots
 
     try:
-        if x:
+        if envelope:
+            path = plots.envelopes(result, (y or plots.ENVELOPE_METRICS_TEXT).split(","), output)
+        elif x:
             path = plots.metric_curves(result, x, (y or "bridge_mid_disp_max").split(","), hue, output)
         else:
             path = plots.histories(result, run_id, channels.split(","), output)
     except ValueError as exc:
         _fail(str(exc))
     click.echo(str(path))
+
+
+@main.command()
+@click.argument("result", type=click.Path(file_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["markdown", "csv"]), default="markdown")
+@click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
+def check(result, fmt, where):
+    """Design-check summary of a stored speed sweep: envelope over speed against EN 1991-2 limits.
+
+    Deck acceleration against 3.5 m/s2 (ballasted) or 5 m/s2 (direct fastened, bridge.track),
+    car-body acceleration against the comfort levels, dynamic amplification, predicted
+    resonance speeds v = n0 d / i.  Check the figures against the standard before design use."""
+    from .store import Store
+    from .sweeps import design_check, render_check
+    from .tables import load_summary
+
+    try:
+        df = load_summary(result, _where(where))
+        manifest = Store(Path(result)).read_manifest()
+        click.echo(render_check(design_check(df, manifest, manifest.get("base_case", {})), fmt), nl=False)
+    except ValueError as exc:
+        _fail(str(exc))
 
 
 @main.command()

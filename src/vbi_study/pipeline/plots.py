@@ -92,3 +92,66 @@ def metric_curves(result, x, metrics, hue=None, output=None, limits=None, marks=
     fig.savefig(output, dpi=110)
     plt.close(fig)
     return output
+
+
+ENVELOPE_METRICS_TEXT = "bridge_mid_disp_max,bridge_mid_acc_max,bridge_mid_moment_max,daf_disp,car_acc_max_all"
+
+
+def envelopes(result, metrics, output=None, title=None):
+    """Each metric against speed, one curve per sweep (grid columns other than speed and seed;
+    across seeds the mean), with the EN 1990 limit lines and predicted resonance speeds."""
+    from .. import design
+    from .sweeps import _groups, first_frequency, group_columns, regular_spacing, _vehicle_from_row
+
+    store = Store(Path(result))
+    df = store.read_summary()
+    df = df[df["status"] == "ok"]
+    if df.empty or "speed" not in df:
+        raise ValueError(f"{result}: no successful speed sweep stored")
+    manifest = store.read_manifest()
+    cols = group_columns(manifest.get("grid_keys", []))
+    metrics = [m for m in metrics if m in df.columns and df[m].notna().any()]
+    plt = _plt()
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.3 * len(metrics)), sharex=True)
+    axes = [axes] if len(metrics) == 1 else axes
+    curves = list(_groups(df, cols))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ci, (key, raw) in enumerate(curves):
+        first = raw.iloc[0]
+        g = raw.groupby("speed", as_index=False).mean(numeric_only=True).sort_values("speed")
+        label = ", ".join(f"{c}={k}" for c, k in zip(cols, key)) or None
+        color = colors[ci % len(colors)]
+        vehicle = _vehicle_from_row(first, manifest.get("base_case", {}))
+        d = regular_spacing(vehicle) if vehicle else None
+        bridge = {k[7:]: first[k] for k in first.index if k in ("bridge_span", "bridge_E", "bridge_I", "bridge_mass")}
+        marks = []
+        if d and len(bridge) == 4:
+            marks = [v for _, v in design.resonance_speeds(first_frequency(bridge), d, g["speed"].max())
+                     if v >= g["speed"].min()]
+        for ax, m in zip(axes, metrics):
+            ax.plot(g["speed"], g[m], lw=1.0, color=color, label=label if ax is axes[0] else None)
+            for v in marks:
+                ax.axvline(v, color=color, ls=":", lw=0.8)
+    for ax, m in zip(axes, metrics):
+        if m == "bridge_mid_acc_max":
+            for track, lim in design.DECK_ACCELERATION_LIMIT.items():
+                ax.axhline(lim, color="r", ls="--", lw=0.9)
+                ax.annotate(f"{lim} m/s2 ({track})", (0.01, lim), xycoords=("axes fraction", "data"),
+                            fontsize=7, color="r", va="bottom")
+        if m in ("car_acc_max_all", "car_acc_max"):
+            for name, lim in design.COMFORT_LEVELS:
+                ax.axhline(lim, color="darkorange", ls="--", lw=0.8)
+                ax.annotate(f"{lim} m/s2 ({name})", (0.01, lim), xycoords=("axes fraction", "data"),
+                            fontsize=7, color="darkorange", va="bottom")
+        ax.set_ylabel(m, fontsize=8)
+        ax.grid(alpha=0.3)
+    if len(curves) > 1:
+        axes[0].legend(fontsize=6, ncol=3)
+    axes[-1].set_xlabel("speed [m/s] (dotted: predicted resonance speeds v = n0 d / i)")
+    fig.suptitle(title or f"{Path(result).name}: envelopes against speed", fontsize=9)
+    fig.tight_layout()
+    output = Path(output or Path(result) / "envelopes.png")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=100)
+    plt.close(fig)
+    return output

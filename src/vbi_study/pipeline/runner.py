@@ -204,8 +204,12 @@ def _progress(total, enabled):
 
 def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
               scheduler: str | None = None, force: bool = False, progress: bool = True,
-              batch_size: int | None = None) -> Outcome:
-    """Run every pending run of ``study`` and stream the results into ``out/<name>/``."""
+              batch_size: int | None = None, cases=None) -> Outcome:
+    """Run every pending run of ``study`` and stream the results into ``out/<name>/``.
+
+    ``cases`` (a callable returning (run_id, grid values, case) tuples) replaces the study's
+    grid; it is how the refinement around resonance peaks adds its runs."""
+    cases_fn = cases or study.cases
     from joblib import Parallel, delayed, parallel_config
 
     t_start = time.perf_counter()
@@ -214,7 +218,7 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     if out.resolve() not in root.parents:
         raise ValueError(f"study name {study.name!r} would write outside {out}")
     store = Store(root)
-    if force:
+    if force and cases is None:
         store.clear()
     else:
         store.drop_not_ok()
@@ -225,7 +229,7 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     # union over the (shared, memoised) case sections, so every part has the same schema
     seen, flat_seen, columns = set(), set(), set(grid_cols)
     n_pending = 0
-    for rid, gv, case in study.cases():
+    for rid, gv, case in cases_fn():
         if rid in seen:
             continue
         seen.add(rid)
@@ -256,7 +260,7 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     def batches():
         """Stream batches of pending runs (memory stays flat however large the grid)."""
         emitted, batch = set(), []
-        for rid, gv, case in study.cases():
+        for rid, gv, case in cases_fn():
             if rid in done or rid in emitted:
                 continue
             emitted.add(rid)
@@ -323,4 +327,17 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
                         ok=outcome.ok, failed=outcome.failed, skipped=outcome.skipped,
                         wall_s=round(outcome.wall_s, 3), finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         store.write_manifest(manifest)
+    if study.refine and cases is None and not outcome.interrupted:
+        from .sweeps import refinement_cases
+
+        extra = refinement_cases(study, store.read_summary())
+        if extra:
+            more = run_study(study, out=out, jobs=jobs, backend=backend, scheduler=scheduler,
+                             progress=progress, batch_size=batch_size, cases=lambda: iter(extra))
+            outcome.ok += more.ok
+            outcome.failed += more.failed
+            outcome.total += more.total
+            outcome.errors += more.errors
+            outcome.interrupted = more.interrupted
+            outcome.wall_s = time.perf_counter() - t_start
     return outcome

@@ -56,6 +56,7 @@ SCHEMA = {
     "seeds": INTEGER,
     "grid": "grid",
     "reference": {"table": STRING, "by": STRING},
+    "refine": {"metric": STRING, "peaks": INTEGER, "width": NUMBER, "step": NUMBER},
 }
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
@@ -74,6 +75,13 @@ class StudyError(Exception):
 
 class _Loader(yaml.SafeLoader):
     """SafeLoader that remembers the line of every mapping key (no object construction)."""
+
+
+# YAML 1.1 reads 3.5e10 (no exponent sign) as a string; engineers write it anyway.
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
 
 
 def _scalar(node):
@@ -459,6 +467,7 @@ class Study:
     histories: bool
     seeds: int
     reference: dict | None
+    refine: dict | None = None
 
     @property
     def n_runs(self) -> int:
@@ -562,7 +571,21 @@ def load_study(path) -> Study:
     axes = grid_axes(data.get("grid"), err)
     if "grid" in data and not axes:
         err("grid", "empty grid")
-    raw = {k: v for k, v in data.items() if k not in ("name", "description", "grid", "histories", "reference", "seeds")}
+    raw = {k: v for k, v in data.items()
+           if k not in ("name", "description", "grid", "histories", "reference", "seeds", "refine")}
+    refine = data.get("refine")
+    if refine is not None:
+        from ..response import ALL_METRICS
+
+        if not any("speed" in ks for ks, _ in axes):
+            err("refine", "needs a speed axis in the grid")
+        if refine.get("metric", "bridge_mid_acc_max") not in ALL_METRICS:
+            err("refine.metric", f"unknown metric {refine.get('metric')!r}")
+        for k in ("width", "step"):
+            if k in refine and not refine[k] > 0:
+                err(f"refine.{k}", f"must be positive, got {refine[k]!r}")
+        if "peaks" in refine and refine["peaks"] < 1:
+            err("refine.peaks", f"must be >= 1, got {refine['peaks']!r}")
     seeds = int(data.get("seeds", 1))
     if seeds < 1:
         err("seeds", f"must be >= 1, got {seeds}")
@@ -583,7 +606,8 @@ def load_study(path) -> Study:
             validate_case(resolve_case(r, field_err), field_err)
     ref = data.get("reference")
     return Study(path=path, text=text, name=name, raw=raw, base=base, axes=axes,
-                 histories=bool(data.get("histories", False)), seeds=seeds, reference=ref)
+                 histories=bool(data.get("histories", False)), seeds=seeds, reference=ref,
+                 refine=refine)
 
 
 def _grid_err(err, keys):

@@ -7,6 +7,7 @@ import math
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..response import METRIC_UNITS, METRICS
@@ -71,23 +72,49 @@ def _match(label: str, ref_cols: dict):
     return None
 
 
-def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | None = None) -> pd.DataFrame:
-    """A DataFrame: rows (metric, source), columns = labels of ``by`` values."""
+def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | None = None,
+                percentiles=(5, 50, 95)) -> pd.DataFrame:
+    """A DataFrame: rows (metric, source), columns = labels of ``by`` values.
+
+    When several runs share a column only through different ``irregularity_seed`` values (a
+    Monte-Carlo study), the rows become the statistics across seeds: mean, standard deviation
+    (ddof = 1) and the given percentiles.
+    """
     ok = df[df["status"] == "ok"]
     if by not in ok.columns:
         raise ValueError(f"--by: no column {by!r}; columns: {', '.join(sorted(ok.columns))}")
-    labels, series = [], []
     order = ok.assign(_k=ok[by].astype(float) if pd.api.types.is_numeric_dtype(ok[by]) else ok[by])
     order = order.sort_values("_k", na_position="last", kind="stable")
+    labels, groups = [], {}
     for _, row in order.iterrows():
         label = column_label(row[by], row)
-        if label in labels:
-            raise ValueError(f"several runs share {by} = {label}; narrow them with --where KEY=VALUE")
-        labels.append(label)
-        series.append(row)
+        if label not in groups:
+            labels.append(label)
+            groups[label] = []
+        groups[label].append(row)
+    monte_carlo = any(len(g) > 1 for g in groups.values())
+    if monte_carlo:
+        seeds = "irregularity_seed" in ok.columns and ok["irregularity_seed"].nunique() > 1
+        for label, g in groups.items():
+            if len(g) > 1 and (not seeds or len({r["irregularity_seed"] for r in g}) != len(g)):
+                raise ValueError(f"several runs share {by} = {label}; narrow them with --where KEY=VALUE")
     index, data = [], []
     for m in metrics:
-        ours = [float(r[m]) for r in series]
+        if monte_carlo:
+            for stat in ["mean", "std"] + [f"p{p:g}" for p in percentiles]:
+                row = []
+                for lab in labels:
+                    x = np.array([float(r[m]) for r in groups[lab]])
+                    if stat == "mean":
+                        row.append(float(np.mean(x)))
+                    elif stat == "std":
+                        row.append(float(np.std(x, ddof=1)) if len(x) > 1 else math.nan)
+                    else:
+                        row.append(float(np.percentile(x, float(stat[1:]))))
+                index.append((m, stat))
+                data.append(row)
+            continue
+        ours = [float(groups[lab][0][m]) for lab in labels]
         index.append((m, "vbi-study"))
         data.append(ours)
         if reference and m in reference:

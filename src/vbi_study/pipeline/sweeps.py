@@ -1,0 +1,168 @@
+"""Speed sweeps: refinement around resonance peaks, predicted resonance speeds, design checks.
+
+The design-check figures (EN 1991-2 / EN 1990 A2 as quoted in public notes) must be checked
+against the standards before design use.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pandas as pd
+
+from .. import design, trains
+from .runner import column_name
+from .study import run_id
+
+DEFAULT_REFINE = {"metric": "bridge_mid_acc_max", "peaks": 2, "width": 1.0, "step": 0.1}
+
+
+def group_columns(study_or_manifest_keys, exclude=("speed", "irregularity.seed")) -> list[str]:
+    """Grid columns that identify a sweep curve (everything but speed and seed)."""
+    return [column_name(k) for k in study_or_manifest_keys if k not in exclude]
+
+
+def _natural(text: str):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
+
+
+def _groups(df, cols):
+    """(key values, rows) per sweep curve, in natural order of the keys (A2 before A10)."""
+    if not cols:
+        yield (), df
+        return
+    key = df[cols].astype(str).agg("|".join, axis=1)
+    for k in sorted(key.unique(), key=_natural):
+        g = df[key == k]
+        yield tuple(g.iloc[0][c] for c in cols), g
+
+
+def local_peaks(speeds, values, count):
+    """Speeds of the ``count`` largest local maxima (ends included) of ``values``."""
+    v = np.asarray(values, dtype=float)
+    idx = [i for i in range(len(v))
+           if (i == 0 or v[i] >= v[i - 1]) and (i == len(v) - 1 or v[i] >= v[i + 1])]
+    idx.sort(key=lambda i: -v[i])
+    return [float(speeds[i]) for i in idx[:count]]
+
+
+def refinement_cases(study, summary: pd.DataFrame):
+    """Extra runs around the resonance peaks of a stored speed sweep (``refine:`` in the study):
+    for each curve the ``peaks`` largest local maxima of ``metric`` get speeds within
+    ``+- width`` at ``step`` (inside the swept range).  Returns (run_id, grid values, case)."""
+    spec = dict(DEFAULT_REFINE, **(study.refine or {}))
+    ok = summary[summary["status"] == "ok"]
+    if ok.empty:
+        return []
+    cols = group_columns(study.grid_keys())
+    by_id = {}
+    for rid, gv, case in study.cases():
+        by_id[rid] = (gv, case)
+    present = set(ok["run_id"])
+    extra = {}
+    v_lo, v_hi = float(ok["speed"].min()), float(ok["speed"].max())
+    for _, g in _groups(ok, cols):
+        g = g.sort_values("speed")
+        for v in local_peaks(g["speed"].to_numpy(), g[spec["metric"]].to_numpy(), int(spec["peaks"])):
+            rid0 = g.loc[(g["speed"] - v).abs().idxmin(), "run_id"]
+            if rid0 not in by_id:
+                continue
+            gv0, case0 = by_id[rid0]
+            h, w = float(spec["step"]), float(spec["width"])
+            for k in range(-int(round(w / h)), int(round(w / h)) + 1):
+                speed = round(v + k * h, 9)
+                if not v_lo <= speed <= v_hi:  # refine inside the swept range only
+                    continue
+                case = dict(case0, speed=speed)
+                rid = run_id(case)
+                if rid not in present and rid not in extra:
+                    extra[rid] = (rid, dict(gv0, speed=speed), case)
+    return list(extra.values())
+
+
+def regular_spacing(vehicle: dict):
+    """The regular load spacing d [m] of a vehicle spec for v = n0 d / i, or None."""
+    kind = vehicle["kind"]
+    if kind == "hslm-a":
+        return trains.regular_spacing(vehicle["train"])
+    if kind == "train":
+        cars = vehicle["cars"]
+        first = cars[0]
+        if all(c == first for c in cars) and first["kind"] == "freight-car":
+            spacing = vehicle["spacing"]
+            gap = spacing if isinstance(spacing, (int, float)) else spacing[0]
+            return first["L1"] + first["L2"] + 2 * first["Lt"] + gap
+    if kind == "freight-car":
+        return vehicle["L1"] + vehicle["L2"] or None
+    return None
+
+
+def first_frequency(bridge: dict) -> float:
+    """n0 [Hz] of a resolved bridge spec."""
+    L, EI, m = bridge["span"], bridge["E"] * bridge["I"], bridge["mass"]
+    return (math.pi / L) ** 2 * math.sqrt(EI / m) / (2 * math.pi)
+
+
+def design_check(df: pd.DataFrame, manifest: dict, base_case: dict) -> pd.DataFrame:
+    """One row per sweep curve: the envelope over speed against the limits."""
+    ok = df[df["status"] == "ok"]
+    cols = group_columns(manifest.get("grid_keys", []))
+    rows = []
+    for key, g in _groups(ok, cols):
+        rec = dict(zip(cols, key))
+        first = g.iloc[0]
+        track = first.get("bridge_track", "ballasted") or "ballasted"
+        acc_i = g["bridge_mid_acc_max"].idxmax()
+        chk = design.deck_acceleration_check(float(g.loc[acc_i, "bridge_mid_acc_max"]), track)
+        rec.update({"track": track, "deck_acc_max": chk["value"], "at_speed": float(g.loc[acc_i, "speed"]),
+                    "deck_acc_limit": chk["limit"], "deck_acc_margin": chk["margin"],
+                    "deck_acc_pass": "pass" if chk["pass"] else "FAIL"})
+        car = g["car_acc_max_all"] if "car_acc_max_all" in g else pd.Series(dtype=float)
+        if car.notna().any():
+            b = float(car.max())
+            rec.update({"car_acc_max": b, "comfort": design.comfort_level(b)})
+        rec["daf_disp_max"] = float(g["daf_disp"].max()) if "daf_disp" in g else math.nan
+        bridge = {k[len("bridge_"):]: first[k] for k in first.index if k.startswith("bridge_")
+                  and k[len("bridge_"):] in ("span", "E", "I", "mass")}
+        vehicle = _vehicle_from_row(first, base_case)
+        d = regular_spacing(vehicle) if vehicle else None
+        if d and len(bridge) == 4:
+            n0 = first_frequency(bridge)
+            vmax = float(g["speed"].max())
+            res = [v for _, v in design.resonance_speeds(n0, d, vmax) if v >= float(g["speed"].min())]
+            rec["n0_hz"] = n0
+            rec["resonance_speeds"] = ", ".join(f"{v:.1f}" for v in res) or "—"
+        rows.append(rec)
+    return pd.DataFrame(rows)
+
+
+def _vehicle_from_row(row, base_case):
+    veh = dict(base_case.get("vehicle", {}))
+    for k in row.index:
+        if k.startswith("vehicle_"):
+            name = k[len("vehicle_"):]
+            value = row[k]
+            if name in ("cars",) and isinstance(value, str):
+                value = json.loads(value)
+            veh[name] = value
+    return veh if "kind" in veh else None
+
+
+def render_check(table: pd.DataFrame, fmt: str = "markdown") -> str:
+    if table.empty:
+        return "no successful runs\n"
+    cols = list(table.columns)
+
+    def f(x):
+        if isinstance(x, float):
+            return "—" if math.isnan(x) else f"{x:.4g}"
+        return str(x)
+
+    if fmt == "csv":
+        return table.to_csv(index=False)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    lines += ["| " + " | ".join(f(v) for v in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
