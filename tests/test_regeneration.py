@@ -34,3 +34,34 @@ def test_report_and_figures_match_committed(fresh):
                 "fig5-midspan-displacement", "fig6-midspan-acceleration"):
         assert (fresh / "figures" / f"{fig}.png").stat().st_size > 10_000
         assert (REPO / "results" / "figures" / f"{fig}.png").exists()
+
+
+@pytest.fixture(scope="module")
+def fresh_beyond(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results-beyond")
+    list(reproduce(REPO / "pipeline" / "beyond.yaml", out))
+    return out
+
+
+@pytest.mark.parametrize("name", ["hslm-a-15m-check", "hslm-a-20m-check", "freight-train-fra-check",
+                                  "freight-train-fra4", "freight-train-fra6"])
+def test_worked_study_tables_match_committed(fresh_beyond, name):
+    import pandas as pd
+
+    a = pd.read_csv(REPO / "results" / "tables" / f"{name}.csv")
+    b = pd.read_csv(fresh_beyond / "tables" / f"{name}.csv")
+    assert list(a.columns) == list(b.columns) and a.shape == b.shape
+    for c in a.columns:
+        if pd.api.types.is_numeric_dtype(a[c]):
+            same = ((a[c] - b[c]).abs() <= 1e-7 * a[c].abs().clip(lower=1e-30)) | (a[c].isna() & b[c].isna())
+            assert same.all(), c
+        else:
+            assert list(a[c].astype(str)) == list(b[c].astype(str)), c
+
+
+def test_design_report_and_figures_match_committed(fresh_beyond):
+    assert (fresh_beyond / "design-check.md").read_text() == (REPO / "results" / "design-check.md").read_text()
+    for fig in ("hslm-a-15m-envelopes", "hslm-a-20m-envelopes", "freight-train-fra-envelopes",
+                "hslm-a-15m-critical", "freight-train-fra-critical"):
+        assert (fresh_beyond / "figures" / f"{fig}.png").stat().st_size > 10_000
+        assert (REPO / "results" / "figures" / f"{fig}.png").exists()
