@@ -1,8 +1,8 @@
 """Execute a study: joblib fan-out (local processes or a Dask cluster), streamed to Parquet.
 
 Runs are grouped into batches so thousands of small crossings are not dominated by dispatch;
-finished batches stream back as they complete and are flushed to new Parquet parts every few
-seconds.  A run that raises is recorded with ``status = "failed"`` and its error; the others
+finished batches stream back as they complete and each is written as a new Parquet part at
+once, so Ctrl-C, SIGTERM or a kill loses only the runs in flight.  A run that raises is recorded with ``status = "failed"`` and its error; the others
 finish.  Re-running a study skips the runs already stored with status ok.
 """
 
@@ -22,8 +22,6 @@ import numpy as np
 from ..response import ALL_METRICS, METRICS
 from .store import Store, provenance
 
-FLUSH_SECONDS = 5.0
-FLUSH_ROWS = 50_000
 
 
 def flatten(case: dict, prefix: str = "") -> dict:
@@ -202,6 +200,27 @@ def _progress(total, enabled):
                 dynamic_ncols=True, smoothing=0.1)
 
 
+def _sigterm_as_interrupt():
+    """Treat SIGTERM like Ctrl-C while a study runs (main thread only)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _restore_sigterm(previous):
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
               scheduler: str | None = None, force: bool = False, progress: bool = True,
               batch_size: int | None = None, cases=None) -> Outcome:
@@ -272,19 +291,18 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
             yield batch
 
     rows, hists = [], []
-    last_flush = time.monotonic()
 
     def flush():
-        nonlocal rows, hists, last_flush
+        nonlocal rows, hists
         if rows:
             store.write_summary([_typed({c: r.get(c) for c in columns} | r) for r in rows], meta)
         if hists:
             store.write_histories(hists, meta)
         rows, hists = [], []
-        last_flush = time.monotonic()
 
     bar = _progress(n_pending, progress)
     client = None
+    previous = _sigterm_as_interrupt()
     try:
         if backend == "dask":
             from distributed import Client
@@ -313,11 +331,11 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
                     if hist is not None:
                         hists.append(hist)
                 bar.update(len(batch))
-                if len(rows) >= FLUSH_ROWS or time.monotonic() - last_flush > FLUSH_SECONDS:
-                    flush()
+                flush()  # every finished batch is on disk: a kill loses only runs in flight
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:
+        _restore_sigterm(previous)
         bar.close()
         flush()
         if client is not None:
