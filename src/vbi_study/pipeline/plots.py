@@ -25,6 +25,17 @@ def _plt():
     return plt
 
 
+def _save(fig, output, dpi=110):
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(output, dpi=dpi)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return output
+
+
 def read_histories(result, run_id=None) -> pd.DataFrame:
     store = Store(Path(result))
     if not store.histories_dir.exists():
@@ -52,15 +63,10 @@ def histories(result, run_id, channels, output=None, title=None):
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s] (downward positive)")
     fig.suptitle(title or f"{Path(result).name} run {df['run_id'].iloc[0]}", fontsize=9)
-    fig.tight_layout()
-    output = Path(output or Path(result) / f"histories-{df['run_id'].iloc[0]}.png")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return _save(fig, output or Path(result) / f"histories-{df['run_id'].iloc[0]}.png")
 
 
-def metric_curves(result, x, metrics, hue=None, output=None, limits=None, marks=None):
+def metric_curves(result, x, metrics, hue=None, output=None):
     df = Store(Path(result)).read_summary()
     df = df[df["status"] == "ok"]
     if df.empty:
@@ -76,22 +82,12 @@ def metric_curves(result, x, metrics, hue=None, output=None, limits=None, marks=
         for key, g in groups:
             g = g.sort_values(x)
             ax.plot(g[x], g[m], lw=1.2, label=None if key is None else f"{hue}={key}")
-        for value, text in (limits or {}).get(m, []):
-            ax.axhline(value, color="r", ls="--", lw=1)
-            ax.annotate(text, (0.01, value), xycoords=("axes fraction", "data"), fontsize=7, color="r")
-        for xv in (marks or []):
-            ax.axvline(xv, color="k", ls=":", lw=0.8)
         ax.set_ylabel(m, fontsize=8)
         ax.grid(alpha=0.3)
     if hue:
         axes[0].legend(fontsize=7, ncol=2)
     axes[-1].set_xlabel(x)
-    fig.tight_layout()
-    output = Path(output or Path(result) / f"curves-{x}.png")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return _save(fig, output or Path(result) / f"curves-{x}.png")
 
 
 ENVELOPE_METRICS_TEXT = "bridge_mid_disp_max,bridge_mid_acc_max,bridge_mid_moment_max,daf_disp,car_acc_max_all"
@@ -149,9 +145,4 @@ def envelopes(result, metrics, output=None, title=None):
         axes[0].legend(fontsize=6, ncol=3)
     axes[-1].set_xlabel("speed [m/s] (dotted: predicted resonance speeds v = n0 d / i)")
     fig.suptitle(title or f"{Path(result).name}: envelopes against speed", fontsize=9)
-    fig.tight_layout()
-    output = Path(output or Path(result) / "envelopes.png")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=100)
-    plt.close(fig)
-    return output
+    return _save(fig, output or Path(result) / "envelopes.png", dpi=100)

@@ -264,8 +264,11 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     outcome = Outcome(total=len(seen), skipped=len(seen) - n_pending)
 
     meta = provenance(study)
+    current = set(seen)
+    if cases is not None:  # runs added to the study (refinement) keep the earlier ones current
+        current |= set(store.read_manifest().get("run_ids", []))
     manifest = dict(meta, status="running", out=str(root), grid_columns=grid_cols,
-                    metrics=list(METRICS))
+                    metrics=list(ALL_METRICS), run_ids=sorted(current))
     store.write_manifest(manifest)
 
     ncpu = os.cpu_count() or 1

@@ -81,13 +81,20 @@ class Store:
         parts = self._parts(d)
         return int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
 
-    def read_summary(self, columns=None):
+    def read_summary(self, columns=None, current_only: bool = True):
+        """All stored rows; with ``current_only`` just the runs of the study as last run (rows of
+        runs the study no longer contains, e.g. after its grid or the model's inputs changed, stay
+        on disk but are left out)."""
         import pandas as pd
 
         parts = self._parts(self.summary_dir)
         if not parts:
             return pd.DataFrame()
-        return pd.concat([pq.read_table(p, columns=columns).to_pandas() for p in parts], ignore_index=True)
+        df = pd.concat([pq.read_table(p, columns=columns).to_pandas() for p in parts], ignore_index=True)
+        ids = self.read_manifest().get("run_ids") if current_only else None
+        if ids is not None and "run_id" in df:
+            df = df[df["run_id"].isin(set(ids))].reset_index(drop=True)
+        return df
 
     def finished_ids(self) -> set:
         parts = self._parts(self.summary_dir)
