@@ -23,19 +23,20 @@ def test_halving_dt_changes_table1_peaks_below_0p1_percent(modes):
 
 @pytest.mark.parametrize("method", ["wilson-theta", "newmark"])
 def test_observed_order_is_two(method):
-    """Section 4 sprung mass (smooth, entry at t = 0 on the grid): error of the state at
-    t = 0.5 s against solve_ivp for dt = 0.5/N, slope of log(error) vs log(dt)."""
+    """Section 4 sprung mass (smooth, entry at t = 0 on the grid): max-norm error of the modal
+    amplitude and the sprung-mass displacement over 0 <= t <= 0.5 s against solve_ivp, for
+    dt = 0.5/N; the slope of log(error) against log(dt) is the observed order."""
     car = LOU_ZENG_2007_SECTION4_CAR
-    t_ref = np.array([0.0, 0.5])
-    z, _, A, _ = sprung_mass_on_beam(t_ref, mc=car.mc, k=2 * car.kv, mu=4 * car.mw + 2 * car.mt,
-                                     L=30.0, EI=2.87e9 * 2.90, m=2.303e3, v=27.78)
     errs, dts = [], []
-    for N in (50, 100, 200, 400):
+    for N in (100, 200, 400, 800):
         dt = 0.5 / N
         r = simulate(car, LOU_ZENG_2007_SECTION4_BRIDGE, 27.78, solver=SolverSettings(method=method, dt=dt))
         k = int(round(0.5 / dt))
         assert r.t[k] == pytest.approx(0.5)
-        errs.append(abs(r.modal[k, 0] - A[1]) + abs(r.car_displacement()[k] - z[1]))
+        z, _, A, _ = sprung_mass_on_beam(r.t[:k + 1], mc=car.mc, k=2 * car.kv, mu=4 * car.mw + 2 * car.mt,
+                                         L=30.0, EI=2.87e9 * 2.90, m=2.303e3, v=27.78)
+        errs.append(np.abs(r.modal[:k + 1, 0] - A).max() / np.abs(A).max()
+                    + np.abs(r.car_displacement()[:k + 1] - z).max() / np.abs(z).max())
         dts.append(dt)
     slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
-    assert 1.8 < slope < 2.2, slope
+    assert 1.9 < slope < 2.1, slope

@@ -133,7 +133,7 @@ def comparison_report(tables: dict) -> str:
           "| Section 4 sprung mass: peak beam deflection, sprung-mass displacement and acceleration | separately written sprung mass + modal beam, `scipy.integrate.solve_ivp` (DOP853, rtol 1e-12) | 0.1 % (dt = 5e-4 s) |",
           "| full freight car, n = 1 and 3: all seven Table 1 metrics and the contact-force history | separately written Newton–Euler formulation with contact and bogie forces as multipliers (`tests/newton_euler.py`) | 0.1 % |",
           "| compiled kernel vs full-matrix reference (`vbi_study.reference`) | same equations, assembled densely each step | 1e-9 relative |",
-          "| observed order of Wilson-θ and Newmark | error slope vs dt | 2 ± 0.2 |",
+          "| observed order of Wilson-θ and Newmark (max error over 0-0.5 s, Section 4) | slope of log error vs log dt | 2 ± 0.1 |",
           "| halving dt at dt = 3.125e-4 s (Table 1) and 6.25e-5 s (Table 2) | convergence | < 0.1 % on every peak |", ""]
     if t1 is not None:
         L += ["## Table 1 (effect of the number of modes)", ""]
