@@ -165,3 +165,15 @@ def test_bad_beyond_input_fails_before_any_run(tmp_path, text, field, needle):
     assert field in msg and needle in msg and "\n" not in msg
     r = CliRunner().invoke(main, ["run", str(p), "--out", str(tmp_path / "out")])
     assert r.exit_code == 2 and not (tmp_path / "out").exists()
+
+
+def test_train_of_k_paper_cars_by_default(tmp_path):
+    p = write(tmp_path, """
+    name: k
+    vehicle: {kind: train, count: 3, spacing: 3.0}
+    bridge: {preset: lou-zeng-2007}
+    speed: 20.0
+    """)
+    s = load_study(p)
+    cars = s.base["vehicle"]["cars"]
+    assert len(cars) == 3 and cars[0]["mc"] == LOU_ZENG_2007_CAR.mc and cars[2]["Lt"] == LOU_ZENG_2007_CAR.Lt

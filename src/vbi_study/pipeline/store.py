@@ -49,11 +49,18 @@ def atomic_write_table(path: Path, table: pa.Table):
         raise
 
 
-def git_commit() -> str | None:
+def git_commit(where) -> str | None:
+    """HEAD of the git checkout holding ``where`` (the study file), with ``+dirty`` when that
+    checkout has uncommitted changes; None outside git."""
     try:
-        here = Path(__file__).resolve().parent
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
-        return out.stdout.strip() or None if out.returncode == 0 else None
+        def git(*args):
+            return subprocess.run(["git", *args], cwd=where, capture_output=True, text=True, timeout=5)
+
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return None
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+        return head.stdout.strip() + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None
 
@@ -61,7 +68,7 @@ def git_commit() -> str | None:
 def provenance(study) -> dict:
     return {"study": study.name, "study_file": str(study.path), "study_yaml": study.text,
             "base_case": study.base, "package": "vbi-study", "version": __version__,
-            "git_commit": git_commit(), "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "git_commit": git_commit(Path(study.path).resolve().parent), "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "n_runs": study.n_runs, "grid_keys": study.grid_keys(), "reference": study.reference}
 
 

@@ -297,7 +297,7 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
     spec["kind"] = kind
     allowed = {"freight-car": set(FREIGHT_KEYS) | {"kind", "count"},
                "moving-force": {"kind", "axles", "count"},
-               "train": {"kind", "cars", "spacing"},
+               "train": {"kind", "cars", "spacing", "count"},
                "hslm-a": {"kind", "train"},
                "csv": {"kind", "path"}}[kind]
     for k in spec:
@@ -315,6 +315,9 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
             if not isinstance(a, dict) or set(a) != {"offset", "load"} or not all(map(_is_number, a.values())):
                 err(f"{field}.axles[{i}]", "expected {offset: number, load: number}")
     elif kind == "train":
+        if "cars" not in spec and "count" in spec:  # K of the paper's cars by default
+            spec["cars"] = [{"preset": "lou-zeng-2007", "count": spec["count"]}]
+        spec.pop("count", None)
         cars = spec.get("cars")
         if not isinstance(cars, list) or not cars:
             err(f"{field}.cars", "expected a non-empty list of vehicles")
