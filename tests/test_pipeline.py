@@ -131,7 +131,7 @@ def test_parallel_processes_match_sequential(tmp_path):
 
 
 def test_dask_backend_on_local_cluster(tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # in the [test] extra: a missing Dask must fail, not skip
     p = write(tmp_path, "grid:\n  solver.modes: [1, 2, 3]\n", name="dk")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
