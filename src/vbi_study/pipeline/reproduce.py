@@ -226,7 +226,10 @@ def design_report(checks: dict, arg: dict) -> str:
          "- Deck acceleration: 3.5 m/s² (ballasted track) or 5.0 m/s² (direct fastened); margin = limit − peak.",
          "- Car-body acceleration b_v: 1.0 (very good), 1.3 (good), 2.0 (acceptable) m/s².",
          "- Damping from EN 1991-2 Table 6.6 where the study says `damping: en1991-table-6.6`.",
-         "- Resonance speeds v = n0 d / i (d: regular load spacing; the coach length D for HSLM-A).", ""]
+         "- Resonance speeds v = n0 d / i (d: regular load spacing; the coach length D for HSLM-A).", "",
+         "The example HSLM decks (15 m, 15 t/m, n0 = 6 Hz; 20 m, 18 t/m, n0 = 5 Hz; Table 6.6 damping) are "
+         "deliberately light and slender, so the HSLM resonances fall inside the speed range: they show "
+         "the checks at work, they are not a design.", ""]
     for name, t in checks.items():
         L += [f"## {name}", "", render_check(t, "markdown")]
         if "deck_acc_pass" in t:
