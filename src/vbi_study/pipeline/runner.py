@@ -200,25 +200,48 @@ def _progress(total, enabled):
                 dynamic_ncols=True, smoothing=0.1)
 
 
-def _sigterm_as_interrupt():
-    """Treat SIGTERM like Ctrl-C while a study runs (main thread only)."""
-    import signal
-    import threading
+class _Interrupts:
+    """SIGINT and SIGTERM become KeyboardInterrupt, but never inside a write: a signal that
+    arrives while a part is being written is held until the write is complete (so no finished
+    run is written twice or lost).  Only installed in the main thread."""
 
-    if threading.current_thread() is not threading.main_thread():
-        return None
+    def __init__(self):
+        self.pending = False
+        self.critical = False
+        self.previous = {}
 
-    def handler(signum, frame):
-        raise KeyboardInterrupt
+    def _handler(self, signum, frame):
+        if self.critical:
+            self.pending = True
+        else:
+            raise KeyboardInterrupt
 
-    return signal.signal(signal.SIGTERM, handler)
+    def __enter__(self):
+        import signal
+        import threading
 
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.previous[sig] = signal.signal(sig, self._handler)
+        return self
 
-def _restore_sigterm(previous):
-    import signal
+    def __exit__(self, *exc):
+        import signal
 
-    if previous is not None:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        return False
+
+    def write(self, fn):
+        """Run ``fn`` with signals held; raise the held one afterwards."""
+        self.critical = True
+        try:
+            fn()
+        finally:
+            self.critical = False
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
 
 
 def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
@@ -294,8 +317,9 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
             yield batch
 
     rows, hists = [], []
+    signals = _Interrupts()
 
-    def flush():
+    def write_pending():
         nonlocal rows, hists
         if rows:
             store.write_summary([_typed({c: r.get(c) for c in columns} | r) for r in rows], meta)
@@ -303,9 +327,10 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
             store.write_histories(hists, meta)
         rows, hists = [], []
 
+
     bar = _progress(n_pending, progress)
     client = None
-    previous = _sigterm_as_interrupt()
+    signals.__enter__()
     try:
         if backend == "dask":
             from distributed import Client
@@ -322,7 +347,7 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
             results = Parallel(n_jobs=n_jobs if backend != "dask" else -1, return_as=return_as,
                                batch_size=1, pre_dispatch="2*n_jobs")(
                 delayed(run_batch)(b, study.histories) for b in batches())
-            for batch in results:
+            def consume(batch):
                 for row, hist in batch:
                     rows.append(row)
                     if row["status"] == "ok":
@@ -333,14 +358,19 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
                             outcome.errors.append(f"{row['run_id']}: {row['error']}")
                     if hist is not None:
                         hists.append(hist)
+                write_pending()
                 bar.update(len(batch))
-                flush()  # every finished batch is on disk: a kill loses only runs in flight
+
+            for batch in results:
+                # every finished batch goes to disk whole, signals held: an interrupt or a kill
+                # loses only the runs in flight
+                signals.write(lambda: consume(batch))
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:
-        _restore_sigterm(previous)
+        signals.__exit__(None, None, None)
         bar.close()
-        flush()
+        write_pending()
         if client is not None:
             client.close()
         outcome.wall_s = time.perf_counter() - t_start
