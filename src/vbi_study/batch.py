@@ -85,8 +85,9 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
         return result[:, :len(METRICS)]
     full = np.empty((len(runs), len(ALL_METRICS)))
     full[:, :10] = result
+    static = {}  # once per distinct bridge: it depends on the loads and the span only
     for i, (bridge, *_rest) in enumerate(runs):
-        st = static_metrics(arr["offs"], arr["P"], bridge)
+        st = static.get(bridge) or static.setdefault(bridge, static_metrics(arr["offs"], arr["P"], bridge))
         full[i, 10] = st["bridge_mid_disp_static"]
         full[i, 11] = st["bridge_mid_moment_static"]
     full[:, 12] = full[:, 4] / full[:, 10]

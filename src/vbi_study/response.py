@@ -196,9 +196,12 @@ class Response:
         out["bridge_mid_acc_max"] = float(np.max(np.abs(self.beam_acceleration()[w])))
         out["bridge_mid_moment_max"] = float(np.max(self.moment()[w]))
         out.update(self._extra(w, on, has_car))
+        out["daf_disp"] = out["bridge_mid_disp_max"] / out["bridge_mid_disp_static"]
+        out["daf_moment"] = out["bridge_mid_moment_max"] / out["bridge_mid_moment_static"]
         return out
 
     def _extra(self, w, on, has_car) -> dict:
+        """All-wheelset contact extremes, all-car acceleration and the static peaks."""
         out = {}
         if has_car:
             sel = on[w][:, self.car_axles()]
@@ -210,8 +213,6 @@ class Response:
         else:
             out["contact_force_min"] = out["contact_force_max"] = out["car_acc_max_all"] = np.nan
         out.update(static_metrics(self.axle_offsets, self.static_loads, self.bridge))
-        out["daf_disp"] = float(np.max(self.deflection()[w])) / out["bridge_mid_disp_static"]
-        out["daf_moment"] = float(np.max(self.moment()[w])) / out["bridge_mid_moment_static"]
         return out
 
     def histories(self) -> dict:
@@ -234,12 +235,7 @@ class Response:
         return pd.DataFrame(h).set_index("t")
 
 
-def static_metrics(offsets, loads, bridge: Bridge, out_dyn=(None, None)) -> dict:
-    """``bridge_mid_disp_static`` and ``bridge_mid_moment_static`` of the same loads; with
-    ``out_dyn = (disp_max, moment_max)`` also the dynamic amplifications."""
+def static_metrics(offsets, loads, bridge: Bridge) -> dict:
+    """``bridge_mid_disp_static`` and ``bridge_mid_moment_static`` of the same loads."""
     y, m = static_midspan_peaks(offsets, loads, bridge.span, bridge.EI)
-    out = {"bridge_mid_disp_static": y, "bridge_mid_moment_static": m}
-    if out_dyn[0] is not None:
-        out["daf_disp"] = out_dyn[0] / y
-        out["daf_moment"] = out_dyn[1] / m
-    return out
+    return {"bridge_mid_disp_static": y, "bridge_mid_moment_static": m}
