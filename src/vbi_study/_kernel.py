@@ -29,6 +29,14 @@ import numpy as np
 from numba import njit
 
 WILSON, NEWMARK = 0, 1
+
+#: Surface kinds (``irr_kind`` per run).
+SMOOTH, DIP, SAMPLES, TABLE = 0, 1, 2, 3
+
+#: Columns of the ``peaks`` array (names in :data:`vbi_study.response.KERNEL_PEAKS`, same order).
+P_CAR_DISP, P_CAR_ACC, P_W1_MIN, P_W1_MAX, P_MID_DISP, P_MID_ACC, P_MID_MOMENT = 0, 1, 2, 3, 4, 5, 6
+P_CF_MIN, P_CF_MAX, P_CAR_ACC_ALL, P_DECK_DISP, P_DECK_ACC, P_DECK_ACC_AT, P_UNLOAD = 7, 8, 9, 10, 11, 12, 13
+N_PEAKS = 14
 #: LLVM fast-math flags that keep IEEE inf/NaN semantics (peaks start at -inf)
 FAST = {"contract", "reassoc", "arcp", "nsz"}
 
@@ -72,21 +80,39 @@ def _lu_solve(E, piv, b, n):
         b[k] = s / E[k, k]
 
 
-@njit(cache=True, error_model="numpy")
-def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
-              pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-              record, U, V, Acc, Q, t_cross, a1, EI, peaks, all_axles):
-    """March ``nsteps`` steps of Wilson-theta (method 0, p1 = theta) or Newmark (method 1,
-    p1 = beta, p2 = gamma) from rest, for a group of runs that share every matrix.
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _hermite(tab, i, c, u, h):
+    """Cubic Hermite of column c (slope: column c + 1) on cell i at local coordinate u."""
+    u2 = u * u
+    u3 = u2 * u
+    return ((2.0 * u3 - 3.0 * u2 + 1.0) * tab[i, c] + (u3 - 2.0 * u2 + u) * h * tab[i, c + 1]
+            + (3.0 * u2 - 2.0 * u3) * tab[i + 1, c] + (u3 - u2) * h * tab[i + 1, c + 1])
 
-    Per run ``r``: ``irr_kind[r]`` (0 smooth, 1 cosine dip with ``irr_par[r] = depth, length,
-    position``, 2 samples ``rr_e``/``rr_o`` of shape (steps, 3, n_axles), one run only),
-    state ``U, V, Acc[r]`` of shape (nsteps+1, N) with ``record`` or (2, N) ring buffers
-    otherwise (then, with Wilson-theta, only the contact force of axle ``a1`` is computed),
-    contact forces ``Q[r]`` and ``peaks[r]`` (10,) over the crossing window ``t <= t_cross``:
-    the seven standard metrics (car metrics of the first car, contact force of axle ``a1``),
-    then the contact-force minimum and maximum over every wheelset on the span and the largest
-    car-body acceleration of any car (these three need ``record`` or ``all_axles``)."""
+
+@njit(cache=True, error_model="numpy")
+def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs,
+              Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, car_in, car_out, irr_kind,
+              irr_par, rr_e, rr_o, tab, tab_ptr, tab_len, record, init, U, V, Acc, Q, t_cross, a1,
+              EI, sec_phi, sec_x, peaks, all_axles):
+    """March ``nsteps`` steps of Wilson-theta (method 0, p1 = theta) or Newmark (method 1,
+    p1 = beta, p2 = gamma) for a group of runs that share every matrix.
+
+    Step ``k`` runs from ``t = (k - k_entry) dt`` to ``t + dt``: the first ``k_entry`` steps are
+    the approach on rigid track (``t = 0``: the leading axle at the left support; an axle loads
+    the bridge whenever it is on the span at the time level evaluated, as everywhere else).  With ``init`` the state at the first step time is given in row 0 of
+    ``U, V, Acc``; otherwise the runs start at rest and ``Acc`` follows from ``M a = F``.
+
+    Per run ``r``: ``irr_kind[r]`` (:data:`SMOOTH`; :data:`DIP` with ``irr_par[r] = depth,
+    length, position``; :data:`SAMPLES` ``rr_e``/``rr_o`` of shape (steps, 3, n_axles), one run
+    only; :data:`TABLE` rows ``tab_ptr[r]`` to ``tab_ptr[r] + tab_len[r]`` of ``tab`` (the profile
+    and its first three derivatives) on the grid ``x0 + i h`` with ``irr_par[r] = x0, h``), state
+    ``U, V, Acc[r]`` of shape (nsteps+1, N) with ``record`` or (2, N) ring buffers otherwise
+    (then, with Wilson-theta, only the contact force of axle ``a1`` is computed unless
+    ``all_axles``), contact forces ``Q[r]`` and ``peaks[r]`` (:data:`N_PEAKS` columns named by
+    :data:`vbi_study.response.KERNEL_PEAKS`): car metrics of car ``c`` while it is on the span
+    (``car_in[c] <= t <= car_out[c]``), contact metrics of each wheelset while it is on the span,
+    ``bridge_mid_*`` over ``0 <= t <= t_cross``, deck metrics over the sections ``sec_x`` (mode
+    shapes ``sec_phi``) from ``t = 0`` to the end of the run."""
     n = kw.shape[0]
     N = U.shape[2]
     na = offs.shape[0]
@@ -99,15 +125,17 @@ def integrate(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, M
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
     full_out = record or all_axles
-    _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
-           pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-           full_out, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar)
+    _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
+           pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, car_in, car_out, irr_kind, irr_par,
+           rr_e, rr_o, tab, tab_ptr, tab_len, full_out, init, U, V, Acc, Q, t_cross, a1, EI,
+           sec_phi, sec_x, peaks, work, ipiv, act, acar)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
-def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
-           pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par, rr_e, rr_o,
-           full_out, U, V, Acc, Q, t_cross, a1, EI, peaks, work, ipiv, act, acar):
+def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs, Ks,
+           pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, car_in, car_out, irr_kind, irr_par,
+           rr_e, rr_o, tab, tab_ptr, tab_len, full_out, init, U, V, Acc, Q, t_cross, a1, EI,
+           sec_phi, sec_x, peaks, work, ipiv, act, acar):
     """The step loop of :func:`integrate`; every work array is a view of ``work``.
 
     Step ``k = -1`` is the initial state (acceleration from ``M(0) a = F(0)``).  For each step
@@ -156,12 +184,11 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
         co[a] = np.cos(kw[0] * offs[a])
     for j in range(n):
         mid[j] = np.sin(kw[j] * 0.5 * L)
+    nsec = sec_x.shape[0]
     for ir in range(NR):
-        for i in range(10):
+        for i in range(N_PEAKS):
             peaks[ir, i] = -np.inf
-        if ncar == 0:
-            for i in (0, 1, 2, 3, 7, 8, 9):
-                peaks[ir, i] = np.nan
+        peaks[ir, P_DECK_ACC_AT] = np.nan
     t_end = t_cross * (1.0 + 1e-12)
 
     if method == WILSON:
@@ -197,15 +224,15 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
             levels = 1
             i0 = 0
             i1 = 0
-            t = 0.0
+            t = -k_entry * dt
         else:
             levels = 1 if method == NEWMARK else 2
             i0 = k if record else k & 1
             i1 = k + 1 if record else (k + 1) & 1
-            t = k * dt
+            t = (k - k_entry) * dt
         for level in range(levels):
             if k < 0:
-                te = 0.0
+                te = t
                 row = 0
             elif level == 0:
                 te = t + tau
@@ -245,7 +272,7 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                     for j in range(n):
                         phi[a, j] = 0.0
                         dphi[a, j] = 0.0
-            solve = k < 0 or level == 0
+            solve = (k < 0 and not init) or (k >= 0 and level == 0)
             if solve:
                 # ---- shared effective matrix: ck K + cm M + cc C at te --------------------
                 if k < 0:
@@ -341,7 +368,20 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
             for ir in range(NR):
                 # ---- surface r, r', r'' under the axles evaluated at this level ---------------
                 kind = irr_kind[ir]
-                if kind == 2:
+                if kind == TABLE:
+                    x0t, ht = irr_par[ir, 0], irr_par[ir, 1]
+                    base = tab_ptr[ir]
+                    last = tab_len[ir] - 2
+                    for ia in range(lo, hi):
+                        a = ia if full else pidx[ia]
+                        qx = (s - offs[a] - x0t) / ht
+                        ic = int(np.floor(qx))
+                        ic = 0 if ic < 0 else (last if ic > last else ic)
+                        u = qx - ic
+                        r[a] = _hermite(tab, base + ic, 0, u, ht)
+                        r1[a] = _hermite(tab, base + ic, 1, u, ht)
+                        r2[a] = _hermite(tab, base + ic, 2, u, ht)
+                elif kind == SAMPLES:
                     for ia in range(lo, hi):
                         a = ia if full else pidx[ia]
                         if k >= 0 and level == 0:
@@ -358,7 +398,7 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                         r[a] = 0.0
                         r1[a] = 0.0
                         r2[a] = 0.0
-                    if kind == 1:
+                    if kind == DIP:
                         depth, la, xc = irr_par[ir, 0], irr_par[ir, 1], irr_par[ir, 2]
                         kd = 2.0 * np.pi / la
                         for ia in range(lo, hi):
@@ -507,60 +547,78 @@ def _march(method, p1, p2, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, 
                             f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
                                   + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
                         Q[ir, i1, a] = f
-                    # ---- peaks over the crossing window --------------------------------------
-                    if (k + 1) * dt <= t_end:
-                        if ncar > 0:
-                            for c in range(ncar):
-                                if abs(Acc[ir, i1, cdof[c]]) > peaks[ir, 9]:
-                                    peaks[ir, 9] = abs(Acc[ir, i1, cdof[c]])
-                            if full:
-                                for a in range(na):
-                                    if act[a] and adof[a] >= 0:
-                                        if -Q[ir, i1, a] > peaks[ir, 7]:
-                                            peaks[ir, 7] = -Q[ir, i1, a]
-                                        if Q[ir, i1, a] > peaks[ir, 8]:
-                                            peaks[ir, 8] = Q[ir, i1, a]
-                            if U[ir, i1, 0] > peaks[ir, 0]:
-                                peaks[ir, 0] = U[ir, i1, 0]
-                            if abs(Acc[ir, i1, 0]) > peaks[ir, 1]:
-                                peaks[ir, 1] = abs(Acc[ir, i1, 0])
-                            if act[a1]:
-                                f = Q[ir, i1, a1]
-                                if -f > peaks[ir, 2]:  # kept negated while running
-                                    peaks[ir, 2] = -f
-                                if f > peaks[ir, 3]:
-                                    peaks[ir, 3] = f
-                        y = 0.0
-                        ya = 0.0
-                        mo = 0.0
-                        for j in range(n):
-                            y += U[ir, i1, nd + j] * mid[j]
-                            ya += Acc[ir, i1, nd + j] * mid[j]
-                            mo += U[ir, i1, nd + j] * kw[j] * kw[j] * mid[j]
-                        mo *= EI
-                        if y > peaks[ir, 4]:
-                            peaks[ir, 4] = y
-                        if abs(ya) > peaks[ir, 5]:
-                            peaks[ir, 5] = abs(ya)
-                        if mo > peaks[ir, 6]:
-                            peaks[ir, 6] = mo
+                    # ---- peaks ----------------------------------------------------------------
+                    to = (k + 1 - k_entry) * dt if k >= 0 else t  # output time
+                    if ncar > 0:
+                        for c in range(ncar):
+                            if car_in[c] <= to <= car_out[c]:
+                                if abs(Acc[ir, i1, cdof[c]]) > peaks[ir, P_CAR_ACC_ALL]:
+                                    peaks[ir, P_CAR_ACC_ALL] = abs(Acc[ir, i1, cdof[c]])
+                        if full:
+                            for a in range(na):
+                                if act[a] and adof[a] >= 0:
+                                    if -Q[ir, i1, a] > peaks[ir, P_CF_MIN]:
+                                        peaks[ir, P_CF_MIN] = -Q[ir, i1, a]
+                                    if Q[ir, i1, a] > peaks[ir, P_CF_MAX]:
+                                        peaks[ir, P_CF_MAX] = Q[ir, i1, a]
+                                    if (P[a] - Q[ir, i1, a]) / P[a] > peaks[ir, P_UNLOAD]:
+                                        peaks[ir, P_UNLOAD] = (P[a] - Q[ir, i1, a]) / P[a]
+                        if car_in[0] <= to <= car_out[0]:
+                            if U[ir, i1, 0] > peaks[ir, P_CAR_DISP]:
+                                peaks[ir, P_CAR_DISP] = U[ir, i1, 0]
+                            if abs(Acc[ir, i1, 0]) > peaks[ir, P_CAR_ACC]:
+                                peaks[ir, P_CAR_ACC] = abs(Acc[ir, i1, 0])
+                        if act[a1] and to <= t_end:
+                            f = Q[ir, i1, a1]
+                            if -f > peaks[ir, P_W1_MIN]:  # kept negated while running
+                                peaks[ir, P_W1_MIN] = -f
+                            if f > peaks[ir, P_W1_MAX]:
+                                peaks[ir, P_W1_MAX] = f
+                    if to >= 0.0:
+                        if to <= t_end:
+                            y = 0.0
+                            ya = 0.0
+                            mo = 0.0
+                            for j in range(n):
+                                y += U[ir, i1, nd + j] * mid[j]
+                                ya += Acc[ir, i1, nd + j] * mid[j]
+                                mo += U[ir, i1, nd + j] * kw[j] * kw[j] * mid[j]
+                            mo *= EI
+                            if y > peaks[ir, P_MID_DISP]:
+                                peaks[ir, P_MID_DISP] = y
+                            if abs(ya) > peaks[ir, P_MID_ACC]:
+                                peaks[ir, P_MID_ACC] = abs(ya)
+                            if mo > peaks[ir, P_MID_MOMENT]:
+                                peaks[ir, P_MID_MOMENT] = mo
+                        for isec in range(nsec):
+                            y = 0.0
+                            ya = 0.0
+                            for j in range(n):
+                                y += U[ir, i1, nd + j] * sec_phi[isec, j]
+                                ya += Acc[ir, i1, nd + j] * sec_phi[isec, j]
+                            if y > peaks[ir, P_DECK_DISP]:
+                                peaks[ir, P_DECK_DISP] = y
+                            if abs(ya) > peaks[ir, P_DECK_ACC]:
+                                peaks[ir, P_DECK_ACC] = abs(ya)
+                                peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
         k += 1
-    if ncar > 0:
-        for ir in range(NR):
-            for lo_, hi_ in ((2, 3), (7, 8)):
-                if peaks[ir, hi_] == -np.inf:  # never on the span, or not computed
-                    peaks[ir, lo_] = np.nan
-                    peaks[ir, hi_] = np.nan
-                else:
-                    peaks[ir, lo_] = -peaks[ir, lo_]
+    for ir in range(NR):
+        for i in range(N_PEAKS):
+            if peaks[ir, i] == -np.inf:  # never in its window, or not computed
+                peaks[ir, i] = np.nan
+        peaks[ir, P_W1_MIN] = -peaks[ir, P_W1_MIN]
+        peaks[ir, P_CF_MIN] = -peaks[ir, P_CF_MIN]
 
 
 @njit(cache=True, error_model="numpy")
-def batch_peaks(method, p1, p2, group_start, dt, nsteps, v0, acc, L, kw, Mb, Cb, Kb, offs, P,
-                Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, irr_kind, irr_par,
-                t_cross, a1, EI, out, all_axles):
+def batch_peaks(method, p1, p2, group_start, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs,
+                P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, car_in, car_out,
+                irr_kind, irr_par, tab, tab_ptr, tab_len, init, U0, V0, A0, t_cross, a1, EI,
+                sec_phi, sec_x, out, all_axles):
     """Peaks of many runs of one vehicle and mode count.  Runs ``group_start[g]`` to
-    ``group_start[g + 1]`` share bridge, speed, acceleration and dt (arrays indexed by group)."""
+    ``group_start[g + 1]`` share bridge, speed, acceleration, dt and approach (arrays indexed by
+    group: ``car_in``/``car_out`` (G, ncar), ``sec_phi`` (G, S, n), ``sec_x`` (G, S)); runs with
+    ``init[g]`` start from the state ``U0, V0, A0[run]``."""
     n = kw.shape[1]
     N = Mv2.shape[0] * 2 + n
     na = offs.shape[0]
@@ -576,7 +634,14 @@ def batch_peaks(method, p1, p2, group_start, dt, nsteps, v0, acc, L, kw, Mb, Cb,
     for g in range(G):
         i, j = group_start[g], group_start[g + 1]
         m = j - i
-        integrate(method, p1, p2, dt[g], nsteps[g], v0[g], acc[g], L[g], kw[g], Mb[g], Cb[g],
-                  Kb[g], offs, P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof,
-                  irr_kind[i:j], irr_par[i:j], dummy, dummy, False, U[:m], V[:m], A[:m], Q[:m],
-                  t_cross[g], a1, EI[g], out[i:j], all_axles)
+        if init[g]:
+            for ir in range(m):
+                for c in range(N):
+                    U[ir, 0, c] = U0[i + ir, c]
+                    V[ir, 0, c] = V0[i + ir, c]
+                    A[ir, 0, c] = A0[i + ir, c]
+        integrate(method, p1, p2, dt[g], nsteps[g], k_entry[g], v0[g], acc[g], L[g], kw[g], Mb[g],
+                  Cb[g], Kb[g], offs, P, Mw, Cs, Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2,
+                  cdof, car_in[g], car_out[g], irr_kind[i:j], irr_par[i:j], dummy, dummy, tab,
+                  tab_ptr[i:j], tab_len[i:j], False, init[g], U[:m], V[:m], A[:m], Q[:m],
+                  t_cross[g], a1, EI[g], sec_phi[g], sec_x[g], out[i:j], all_axles)

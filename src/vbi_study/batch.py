@@ -1,10 +1,12 @@
 """Peak metrics of many crossings of one vehicle in one compiled call (no histories).
 
 This is the throughput path of parametric studies: the runs share the vehicle, the number of
-modes and the integrator, and may differ in bridge, speed, acceleration, time step and
-(smooth or cosine-dip) surface.  Runs that also share bridge, speed, acceleration and time step
-have identical matrices at every step, so the kernel marches them together and factorises
-once per step for the group.  Each run gives the same numbers as ``simulate(...).peaks()``.
+modes and the integrator, and may differ in bridge, speed, acceleration, time step, approach and
+surface (smooth, cosine dip or random).  Runs that also share bridge, speed, acceleration, time
+step and approach have identical matrices at every step (only the surface and hence the loads
+differ: the seeds of a Monte-Carlo study at one speed, the dips of a Table 2 sweep), so the kernel
+marches them together and factorises once per step for the group.  Each run gives the same
+numbers as ``simulate(...).peaks()``.
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ from functools import lru_cache
 import numpy as np
 
 from . import _kernel
-from .irregularity import CosineDip, Smooth
-from .response import ALL_METRICS, METRICS, static_metrics
-from .simulation import SolverSettings, _method, _prepared, time_grid
+from .irregularity import Smooth
+from .response import ALL_METRICS, KERNEL_PEAKS, METRICS, derived_metrics, static_metrics
+from .simulation import SolverSettings, _method, _prepared, plan_run, surface_encoding
 from .vehicles import GRAVITY
 
 
@@ -27,69 +29,104 @@ def _modal(bridge, n):
 
 
 def supports(irregularity) -> bool:
-    """Whether the batch path handles this surface (smooth or cosine dip)."""
-    return irregularity is None or isinstance(irregularity, (Smooth, CosineDip))
+    """Whether the batch path handles this surface: smooth, cosine dip, or a profile the kernel
+    reads from a table (random track); sampled profiles need :func:`vbi_study.simulate`."""
+    if irregularity is None or hasattr(irregularity, "tabulate"):
+        return True
+    return surface_encoding(irregularity) is not None
 
 
 def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY,
                    extended: bool = False) -> np.ndarray:
     """Peaks of each run: columns :data:`~vbi_study.response.METRICS` (the paper's seven), or
-    with ``extended`` :data:`~vbi_study.response.ALL_METRICS` (contact-force extremes over
-    every wheelset, all-car acceleration, static peaks and dynamic amplification).
+    with ``extended`` :data:`~vbi_study.response.ALL_METRICS`.
 
-    ``runs`` is a sequence of ``(bridge, speed, acceleration, irregularity, dt)``; ``dt`` may be
-    None for ``solver.dt``.  Inputs are assumed valid (the pipeline validates them first).
+    ``runs`` is a sequence of ``(bridge, speed, acceleration, irregularity, dt)`` or
+    ``(bridge, speed, acceleration, irregularity, dt, approach)``; ``dt`` may be None for
+    ``solver.dt`` and ``approach`` None for the default.  Inputs are assumed valid (the pipeline
+    validates them first).
     """
     vm, arr = _prepared(vehicle, gravity)
-    length = vm.length
     n = solver.modes
+    na, ncar = vm.n_axles, len(arr["cdof"])
+    N = vm.n_dof + n
+    solvers: dict = {}
     groups: dict = {}
-    for i, (bridge, speed, a, irr, dt) in enumerate(runs):
+    plans = []
+    for i, run in enumerate(runs):
+        bridge, speed, a, irr, dt = run[:5]
+        approach = run[5] if len(run) > 5 else None
+        irr = Smooth() if irr is None else irr
         if not supports(irr):
-            raise ValueError(f"irregularity: the batch path takes smooth or cosine-dip, got {irr!r}")
+            raise ValueError(f"irregularity: the batch path takes smooth, cosine-dip or random, got {irr!r}")
         dt = solver.dt if dt is None else float(dt)
-        groups.setdefault((bridge, float(speed), float(a), dt), []).append(i)
+        s = solvers.get(dt) or solvers.setdefault(dt, solver if dt == solver.dt else SolverSettings(
+            method=solver.method, dt=dt, modes=n, theta=solver.theta, beta=solver.beta,
+            gamma=solver.gamma, tail=solver.tail, sections=solver.sections))
+        plan = plan_run(vehicle, bridge, float(speed), float(a), irr, s, gravity, approach)
+        plans.append(plan)
+        key = (bridge, float(speed), float(a), dt, plan.timing.k_entry)
+        groups.setdefault(key, []).append(i)
     G = len(groups)
     order = np.empty(len(runs), dtype=np.int64)
     start = np.zeros(G + 1, dtype=np.int64)
     kw, Mb, Cb, Kb = (np.empty((G, n)) for _ in range(4))
     v0, acc, L, EI, dts, t_cross = (np.empty(G) for _ in range(6))
-    nsteps = np.empty(G, dtype=np.int64)
+    nsteps, k_entry = np.empty(G, dtype=np.int64), np.empty(G, dtype=np.int64)
+    init = np.zeros(G, dtype=np.bool_)
+    car_in, car_out = np.zeros((G, ncar)), np.zeros((G, ncar))
+    S = solver.section_count()
+    sec_x, sec_phi = np.empty((G, S)), np.empty((G, S, n))
     kind = np.zeros(len(runs), dtype=np.int64)
     par = np.zeros((len(runs), 3))
+    tab_ptr = np.zeros(len(runs), dtype=np.int64)
+    tab_len = np.full(len(runs), 2, dtype=np.int64)
+    U0, V0, A0 = (np.zeros((len(runs), N)) for _ in range(3))
+    tables, table_at = [np.zeros((2, 4))], {}
+    rows = 2
     pos = 0
-    for g, ((bridge, speed, a, dt), members) in enumerate(groups.items()):
+    for g, ((bridge, speed, a, dt, _), members) in enumerate(groups.items()):
         kw[g], Mb[g], Cb[g], Kb[g] = _modal(bridge, n)
-        s = solver if dt == solver.dt else SolverSettings(
-            method=solver.method, dt=dt, modes=n, theta=solver.theta, beta=solver.beta,
-            gamma=solver.gamma, tail=solver.tail)
-        t_cross[g], nsteps[g] = time_grid(length, bridge, speed, a, s)
+        p0 = plans[members[0]]
+        t_cross[g], nsteps[g], k_entry[g] = p0.timing.t_cross, p0.timing.nsteps, p0.timing.k_entry
         v0[g], acc[g], L[g], EI[g], dts[g] = speed, a, bridge.span, bridge.EI, dt
+        init[g] = p0.init
+        car_in[g], car_out[g] = p0.car_in, p0.car_out
+        sec_x[g] = p0.sections
+        sec_phi[g] = bridge.mode_shapes(p0.sections, n)
         for i in members:
-            irr = runs[i][3]
+            plan = plans[i]
             order[pos] = i
-            if isinstance(irr, CosineDip):
-                kind[pos] = 1
-                par[pos] = irr.depth, irr.length, irr.position
+            kind[pos], par[pos], table = surface_encoding(plan.irregularity)
+            if kind[pos] == _kernel.TABLE:
+                key = id(table)
+                if key not in table_at:
+                    table_at[key] = rows
+                    tables.append(table)
+                    rows += table.shape[0]
+                tab_ptr[pos], tab_len[pos] = table_at[key], table.shape[0]
+            U0[pos], V0[pos], A0[pos] = plan.U0, plan.V0, plan.A0
             pos += 1
         start[g + 1] = pos
-    out = np.empty((len(runs), 10))
+    tab = np.ascontiguousarray(np.concatenate(tables)) if len(tables) > 1 else tables[0]
+    out = np.empty((len(runs), _kernel.N_PEAKS))
     method, p1, p2 = _method(solver)
-    _kernel.batch_peaks(method, p1, p2, start, dts, nsteps, v0, acc, L, kw, Mb, Cb, Kb, arr["offs"],
-                        arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"], arr["pidx"],
-                        arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"], arr["Kv2"],
-                        arr["cdof"], kind, par, t_cross, arr["a1"], EI, out, extended)
+    _kernel.batch_peaks(method, p1, p2, start, dts, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb,
+                        arr["offs"], arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"],
+                        arr["pidx"], arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"],
+                        arr["Kv2"], arr["cdof"], car_in, car_out, kind, par, tab, tab_ptr, tab_len,
+                        init, U0, V0, A0, t_cross, arr["a1"], EI, sec_phi, sec_x, out, extended)
     result = np.empty_like(out)
     result[order] = out
     if not extended:
         return result[:, :len(METRICS)]
     full = np.empty((len(runs), len(ALL_METRICS)))
-    full[:, :10] = result
+    col = {m: i for i, m in enumerate(ALL_METRICS)}
     static = {}  # once per distinct bridge: it depends on the loads and the span only
-    for i, (bridge, *_rest) in enumerate(runs):
+    for i, run in enumerate(runs):
+        bridge = run[0]
         st = static.get(bridge) or static.setdefault(bridge, static_metrics(arr["offs"], arr["P"], bridge))
-        full[i, 10] = st["bridge_mid_disp_static"]
-        full[i, 11] = st["bridge_mid_moment_static"]
-    full[:, 12] = full[:, 4] / full[:, 10]
-    full[:, 13] = full[:, 6] / full[:, 11]
+        row = derived_metrics(dict(zip(KERNEL_PEAKS, result[i]), **st))
+        for m, v in row.items():
+            full[i, col[m]] = float(v)
     return full

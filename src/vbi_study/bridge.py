@@ -14,6 +14,9 @@ import numpy as np
 
 from ._validate import finite, non_negative, positive
 
+#: Bridge damping models (see :class:`Bridge`).
+DAMPING_MODELS = ("rayleigh", "modal")
+
 
 @dataclass(frozen=True)
 class Bridge:
@@ -30,8 +33,14 @@ class Bridge:
     mass : float
         Mass per unit length ``m_b`` [kg/m].
     damping_ratio : float
-        Rayleigh damping ratio ``zeta`` [-], applied to the first two circular frequencies of the
-        beam (Eq. 51), whatever the number of modes used.  Default 0.
+        Damping ratio ``zeta`` [-] (default 0), applied as ``damping_model`` says.
+    damping_model : {"rayleigh", "modal"}
+        ``"rayleigh"`` (default, the paper's Eq. 51): ``C = alpha M + beta K`` fitted to ``zeta`` on
+        the beam's first two circular frequencies whatever the number of modes used, so mode ``j``
+        receives ``zeta_j = alpha / (2 omega_j) + beta omega_j / 2`` (on a simply supported beam
+        ``zeta_3 = 1.9 zeta``, ``zeta_5 = 5.0 zeta``: the higher modes are over-damped).
+        ``"modal"``: the same ``zeta`` on every mode, ``c_j = 2 zeta m_j omega_j`` (what an EN 1991-2
+        Table 6.6 check assumes).
     damping_constant : float
         Material (Kelvin–Voigt) damping constant ``a_b`` [s] of Eq. (45)–(48); adds
         ``a_b (L/2) E I (j pi/L)^4`` to the modal damping of mode ``j``.  Default 0.
@@ -43,6 +52,7 @@ class Bridge:
     mass: float
     damping_ratio: float = 0.0
     damping_constant: float = 0.0
+    damping_model: str = "rayleigh"
 
     def __post_init__(self):
         positive("bridge.span", self.span)
@@ -51,6 +61,9 @@ class Bridge:
         positive("bridge.mass", self.mass)
         non_negative("bridge.damping_ratio", self.damping_ratio)
         non_negative("bridge.damping_constant", self.damping_constant)
+        if self.damping_model not in DAMPING_MODELS:
+            raise ValueError(f"bridge.damping_model must be one of {', '.join(DAMPING_MODELS)}, "
+                             f"got {self.damping_model!r}")
 
     @property
     def EI(self) -> float:
@@ -70,7 +83,8 @@ class Bridge:
         return self.circular_frequencies(modes) / (2.0 * np.pi)
 
     def rayleigh_coefficients(self) -> tuple[float, float]:
-        """``(alpha, beta)`` of Eq. (51) from ``damping_ratio`` on the beam's first two modes."""
+        """``(alpha, beta)`` of Eq. (51) from ``damping_ratio`` on the beam's first two modes
+        (the Rayleigh model)."""
         w1, w2 = self.circular_frequencies(2)
         z = self.damping_ratio
         return 2.0 * z * w1 * w2 / (w1 + w2), 2.0 * z / (w1 + w2)
@@ -79,13 +93,17 @@ class Bridge:
         """Diagonals of the beam-only modal mass, damping and stiffness ``M*1, C*1, K*1``.
 
         ``M*1 = m_b L / 2``, ``K*1 = (L/2) EI (j pi / L)^4``,
-        ``C*1 = alpha M*1 + beta K*1 + a_b K*1`` (Eq. 50–51).
+        ``C*1 = alpha M*1 + beta K*1 + a_b K*1`` (Eq. 50–51, Rayleigh) or
+        ``C*1 = 2 zeta M*1 omega_j + a_b K*1`` (modal).
         """
         k = self.wavenumbers(modes)
         m = np.full(modes, 0.5 * self.mass * self.span)
         kk = 0.5 * self.span * self.EI * k**4
-        alpha, beta = self.rayleigh_coefficients()
-        c = alpha * m + (beta + self.damping_constant) * kk
+        if self.damping_model == "modal":
+            c = 2.0 * self.damping_ratio * m * self.circular_frequencies(modes) + self.damping_constant * kk
+        else:
+            alpha, beta = self.rayleigh_coefficients()
+            c = alpha * m + (beta + self.damping_constant) * kk
         return m, c, kk
 
     def modal_damping_ratios(self, modes: int) -> np.ndarray:

@@ -27,6 +27,11 @@ class Smooth:
     def shortest_wavelength(self) -> float:
         return np.inf
 
+    @property
+    def support_start(self) -> float:
+        """Smallest ``x`` [m] where the profile may be non-zero (``inf``: nowhere)."""
+        return np.inf
+
 
 @dataclass(frozen=True)
 class CosineDip:
@@ -65,6 +70,11 @@ class CosineDip:
     @property
     def shortest_wavelength(self) -> float:
         return self.length
+
+    @property
+    def support_start(self) -> float:
+        """Start of the dip [m]; the profile is zero before it."""
+        return self.position - 0.5 * self.length
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,3 +124,86 @@ class SampledProfile:
     def shortest_wavelength(self) -> float:
         """Twice the sampling step (the Nyquist wavelength) [m]."""
         return 2.0 * float(np.min(np.diff(self.x)))
+
+    @property
+    def support_start(self) -> float:
+        """First sample [m]; the profile is zero before it."""
+        return float(self.x[0])
+
+
+#: Values stored per node of a :class:`TabulatedProfile`: r, r', r'', r'''.
+TABLE_COLUMNS = 4
+
+
+def hermite(table, x0: float, h: float, x, column: int):
+    """Cubic Hermite interpolation of ``table[:, column]`` with slopes ``table[:, column + 1]``
+    on the uniform grid ``x0 + i h`` (the formula the compiled kernel uses, written once more in
+    numpy).  Positions outside the grid are clamped to its end cells."""
+    x = np.asarray(x, dtype=float)
+    m = table.shape[0]
+    q = (x - x0) / h
+    i = np.clip(np.floor(q).astype(np.int64), 0, m - 2)
+    u = q - i
+    u2 = u * u
+    u3 = u2 * u
+    f0, f1 = table[i, column], table[i + 1, column]
+    d0, d1 = table[i, column + 1], table[i + 1, column + 1]
+    return ((2.0 * u3 - 3.0 * u2 + 1.0) * f0 + (u3 - 2.0 * u2 + u) * h * d0
+            + (3.0 * u2 - 2.0 * u3) * f1 + (u3 - u2) * h * d1)
+
+
+@dataclass(frozen=True, eq=False)
+class TabulatedProfile:
+    """A profile given by its value and first three derivatives at the uniform nodes
+    ``x0 + i h`` [m].
+
+    Between nodes ``r``, ``r'`` and ``r''`` are each the cubic Hermite interpolant of that
+    quantity with the next derivative as slope (C1, fourth-order accurate in ``h``).  This is how
+    random profiles reach the kernel: the spectral sum is evaluated once per run on the grid
+    (:meth:`vbi_study.track.RandomProfile.tabulate`) and the kernel interpolates at every axle and
+    time level with the same formula as :meth:`evaluate`.
+
+    Parameters
+    ----------
+    x0 : float
+        Position of the first node [m].
+    h : float
+        Node spacing [m].
+    table : ndarray, shape (m, 4)
+        Columns ``r`` [m], ``dr/dx`` [-], ``d2r/dx2`` [1/m], ``d3r/dx3`` [1/m^2] at the nodes.
+    shortest_wavelength : float
+        Shortest wavelength of the tabulated content [m] (for the resolution check).
+    error_bound : float
+        A-priori bound on the interpolation error of ``r`` [m] (0 if unknown).
+    """
+
+    x0: float
+    h: float
+    table: np.ndarray
+    shortest_wavelength: float = np.inf
+    error_bound: float = 0.0
+    label: str = "tabulated"
+    seed: int | None = None
+
+    def __post_init__(self):
+        t = np.ascontiguousarray(self.table, dtype=float)
+        if t.ndim != 2 or t.shape[1] != TABLE_COLUMNS or t.shape[0] < 2:
+            raise ValueError("irregularity.table must have shape (m >= 2, 4)")
+        if not np.all(np.isfinite(t)):
+            raise ValueError("irregularity.table must be finite")
+        finite("irregularity.x0", self.x0)
+        positive("irregularity.h", self.h)
+        object.__setattr__(self, "table", t)
+
+    @property
+    def x1(self) -> float:
+        """Position of the last node [m]."""
+        return self.x0 + (self.table.shape[0] - 1) * self.h
+
+    @property
+    def support_start(self) -> float:
+        return -np.inf
+
+    def evaluate(self, x):
+        """r, r' and r'' at ``x`` (the kernel's interpolation)."""
+        return tuple(hermite(self.table, self.x0, self.h, x, c) for c in range(3))

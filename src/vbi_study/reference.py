@@ -23,7 +23,7 @@ import numpy as np
 
 from .irregularity import Smooth
 from .response import Response
-from .simulation import SolverSettings, time_grid
+from .simulation import SolverSettings, plan_run
 from .vehicles import GRAVITY, vehicle_matrices
 
 
@@ -95,28 +95,34 @@ class ReferenceModel:
 
 def simulate_reference(vehicle, bridge, speed: float, *, acceleration: float = 0.0,
                        irregularity=None, solver: SolverSettings | None = None,
-                       gravity: float = GRAVITY) -> Response:
+                       gravity: float = GRAVITY, approach: float | None = None) -> Response:
     """Same contract as :func:`vbi_study.simulate`, by full assembly at every step."""
     solver = solver or SolverSettings()
-    model = ReferenceModel(vehicle, bridge, solver.modes, speed, acceleration, irregularity, gravity)
+    # the same time grid, approach, initial state, windows and (tabulated) surface as simulate
+    plan = plan_run(vehicle, bridge, speed, acceleration,
+                    irregularity if irregularity is not None else Smooth(), solver, gravity, approach)
+    model = ReferenceModel(vehicle, bridge, solver.modes, speed, acceleration, plan.irregularity, gravity)
     vm = model.vm
-    t_cross, nsteps = time_grid(vm.length, bridge, speed, acceleration, solver)
+    t_cross, nsteps, t0 = plan.timing.t_cross, plan.timing.nsteps, float(plan.times[0])
     dt = solver.dt
     N = vm.n_dof + solver.modes
     U = np.zeros((nsteps + 1, N))
     V = np.zeros((nsteps + 1, N))
     A = np.zeros((nsteps + 1, N))
     Q = np.zeros((nsteps + 1, vm.n_axles))
-    M0, _, _, F0 = model.matrices(0.0)
-    A[0] = np.linalg.solve(M0, F0)
-    Q[0] = model.contact(0.0, U[0], V[0], A[0])
+    if plan.init:
+        U[0], V[0], A[0] = plan.U0, plan.V0, plan.A0
+    else:
+        M0, _, _, F0 = model.matrices(t0)
+        A[0] = np.linalg.solve(M0, F0)
+    Q[0] = model.contact(t0, U[0], V[0], A[0])
     if solver.method == "wilson-theta":
         th = solver.theta
         tau = th * dt
         a0, a1 = 6 / tau**2, 3 / tau
         a2, a3 = 2 * a1, tau / 2
         for k in range(nsteps):
-            t = k * dt
+            t = plan.times[k]
             M, C, K, F = model.matrices(t + tau)
             Khat = K + a0 * M + a1 * C
             Rhat = F + M @ (a0 * U[k] + a2 * V[k] + 2 * A[k]) + C @ (a1 * U[k] + 2 * V[k] + a3 * A[k])
@@ -131,7 +137,7 @@ def simulate_reference(vehicle, bridge, speed: float, *, acceleration: float = 0
         a2, a3 = 1 / (b * dt), 1 / (2 * b) - 1
         a4, a5 = g / b - 1, dt / 2 * (g / b - 2)
         for k in range(nsteps):
-            t = (k + 1) * dt
+            t = plan.times[k] + dt
             M, C, K, F = model.matrices(t)
             Khat = K + a0 * M + a1 * C
             Rhat = F + M @ (a0 * U[k] + a2 * V[k] + a3 * A[k]) + C @ (a1 * U[k] + a4 * V[k] + a5 * A[k])
@@ -139,8 +145,9 @@ def simulate_reference(vehicle, bridge, speed: float, *, acceleration: float = 0
             A[k + 1] = a0 * (U[k + 1] - U[k]) - a2 * V[k] - a3 * A[k]
             V[k + 1] = V[k] + dt * ((1 - g) * A[k] + g * A[k + 1])
             Q[k + 1] = model.contact(t, U[k + 1], V[k + 1], A[k + 1])
-    return Response(t=np.arange(nsteps + 1) * dt, q=U, qd=V, qdd=A, contact=Q, bridge=bridge,
+    return Response(t=plan.times, q=U, qd=V, qdd=A, contact=Q, bridge=bridge,
                     modes=solver.modes, n_vehicle_dof=vm.n_dof, axle_offsets=vm.axle_offsets,
                     speed=speed, acceleration=acceleration, crossing_time=t_cross,
                     vehicle_first_axle=vm.vehicle_first_axle,
-                    vehicle_first_dof=vm.vehicle_first_dof, static_loads=vm.P)
+                    vehicle_first_dof=vm.vehicle_first_dof, static_loads=vm.P,
+                    sections=plan.sections, car_windows=np.stack([plan.car_in, plan.car_out], 1))

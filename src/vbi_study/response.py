@@ -28,7 +28,8 @@ METRICS = (
 )
 
 #: Metrics beyond the paper's: contact-force extremes over every wheelset, the largest car-body
-#: acceleration of any car, the static midspan peaks of the same loads and the dynamic
+#: acceleration of any car, deck peaks over every section and the free-vibration tail, wheel
+#: unloading and lift-off, the static midspan peaks of the same loads and the dynamic
 #: amplification (dynamic peak over static peak).
 EXTRA_METRICS = (
     "contact_force_min",
@@ -38,18 +39,44 @@ EXTRA_METRICS = (
     "bridge_mid_moment_static",
     "daf_disp",
     "daf_moment",
+    "deck_disp_max",
+    "deck_acc_max",
+    "deck_acc_at",
+    "unloading_ratio_max",
 )
 
 ALL_METRICS = METRICS + EXTRA_METRICS
 
-#: Units of the standard metrics.
+#: True/false results per run, derived from the metrics (:func:`run_flags`).
+FLAGS = ("contact_loss",)
+
+#: The kernel's peak columns, in the order of ``vbi_study._kernel.P_*``.
+KERNEL_PEAKS = METRICS + ("contact_force_min", "contact_force_max", "car_acc_max_all",
+                          "deck_disp_max", "deck_acc_max", "deck_acc_at", "unloading_ratio_max")
+
+#: Units of the metrics.
 METRIC_UNITS = {
     "car_disp_max": "m", "car_acc_max": "m/s2", "contact_force_w1_min": "N",
     "contact_force_w1_max": "N", "bridge_mid_disp_max": "m", "bridge_mid_acc_max": "m/s2",
     "bridge_mid_moment_max": "N*m", "contact_force_min": "N", "contact_force_max": "N",
     "car_acc_max_all": "m/s2", "bridge_mid_disp_static": "m", "bridge_mid_moment_static": "N*m",
-    "daf_disp": "-", "daf_moment": "-",
+    "daf_disp": "-", "daf_moment": "-", "deck_disp_max": "m", "deck_acc_max": "m/s2",
+    "deck_acc_at": "m", "unloading_ratio_max": "-", "contact_loss": "bool",
 }
+
+
+def derived_metrics(out: dict) -> dict:
+    """Complete a dict holding :data:`KERNEL_PEAKS` and the static peaks with ``daf_*``."""
+    out["daf_disp"] = out["bridge_mid_disp_max"] / out["bridge_mid_disp_static"]
+    out["daf_moment"] = out["bridge_mid_moment_max"] / out["bridge_mid_moment_static"]
+    return out
+
+
+def run_flags(peaks: dict) -> dict:
+    """``contact_loss``: some wheel's contact force on the span went below zero, so the wheel
+    would lift off and the permanent-contact model no longer holds (False for moving forces)."""
+    cmin = peaks.get("contact_force_min", np.nan)
+    return {"contact_loss": bool(np.isfinite(cmin) and cmin < 0.0)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +85,8 @@ class Response:
 
     Attributes
     ----------
-    t : (nt,) step times [s]; ``t = 0`` when the leading axle is at the left support.
+    t : (nt,) step times [s]; ``t = 0`` when the leading axle is at the left support (negative
+        times: the approach on rigid track before the bridge).
     q, qd, qdd : (nt, N) generalised displacements, velocities, accelerations; the first
         ``n_vehicle_dof`` columns are ``[yc, thetac]`` of each car (m, rad), the rest the modal
         amplitudes ``A_j`` (m).
@@ -80,6 +108,12 @@ class Response:
     vehicle_first_axle: tuple
     vehicle_first_dof: tuple
     static_loads: np.ndarray
+    #: positions [m] of the deck sections of the deck metrics
+    sections: np.ndarray = None
+    #: (n_cars, 2) times [s] between which each car has an axle on the span
+    car_windows: np.ndarray = None
+    #: the kernel's own peaks (:data:`KERNEL_PEAKS`), when it computed them
+    kernel_peaks: np.ndarray = None
 
     # --- beam ---------------------------------------------------------------------------
     @property
@@ -153,11 +187,9 @@ class Response:
         return np.where(self.on_span()[:, axle], q, np.nan)
 
     # --- summaries ----------------------------------------------------------------------
-    def window(self, include_tail: bool = False) -> np.ndarray:
-        """Mask of the crossing window (first axle on to last axle off), or all steps."""
-        if include_tail:
-            return np.ones_like(self.t, dtype=bool)
-        return self.t <= self.crossing_time * (1.0 + 1e-12)
+    def window(self) -> np.ndarray:
+        """Mask of the crossing window (first axle on to last axle off)."""
+        return (self.t >= 0.0) & (self.t <= self.crossing_time * (1.0 + 1e-12))
 
     def car_axles(self) -> np.ndarray:
         """Boolean mask of the axles that are wheelsets of cars (not moving forces)."""
@@ -167,53 +199,79 @@ class Response:
                 mask[a0:a0 + 4] = True
         return mask
 
-    def peaks(self, include_tail: bool = False) -> dict:
-        """The standard metrics (:data:`METRICS`, then :data:`EXTRA_METRICS`) over the crossing
-        window.
+    def _car_window(self, car: int) -> np.ndarray:
+        lo, hi = self.car_windows[car]
+        return (self.t >= lo) & (self.t <= hi)
 
-        ``contact_force_w1_*`` is the rear wheelset of the rear bogie of the leading car, while
-        it is on the span; ``contact_force_min/max`` cover every wheelset on the span.  Car
-        metrics and contact forces are NaN for moving forces.  ``daf_*`` divide the dynamic
+    def deck_deflection(self) -> np.ndarray:
+        """Deflection [m] at the deck sections :attr:`sections`, shape (nt, n_sections)."""
+        return self.modal @ self.bridge.mode_shapes(self.sections, self.modes).T
+
+    def deck_acceleration(self) -> np.ndarray:
+        """Acceleration [m/s^2] at the deck sections, shape (nt, n_sections)."""
+        return self.qdd[:, self.n_vehicle_dof:] @ self.bridge.mode_shapes(self.sections, self.modes).T
+
+    def peaks(self) -> dict:
+        """The metrics :data:`ALL_METRICS`, each over its own window.
+
+        * car metrics (``car_*``): while that car has an axle on the span; ``car_*_max`` are the
+          leading car, ``car_acc_max_all`` the largest of any car;
+        * contact forces: each wheelset while it is on the span (``contact_force_w1_*``: the rear
+          wheelset of the rear bogie of the leading car; ``contact_force_min/max`` and
+          ``unloading_ratio_max = max (Q0 - Q) / Q0`` over every wheelset, ``Q0`` its static load;
+          ``contact_loss``: some contact force went below zero);
+        * ``bridge_mid_*``: at midspan while the vehicle crosses (first axle on to last axle off);
+        * ``deck_*``: over every section of :attr:`sections` and over the crossing plus the
+          free-vibration tail (``deck_acc_at``: the section [m] of ``deck_acc_max``).
+
+        Car metrics and contact forces are NaN for moving forces.  ``daf_*`` divide the dynamic
         midspan peaks by the static ones of the same loads (exact beam theory).
         """
-        w = self.window(include_tail)
         out = {}
+        w = self.window()
+        after = self.t >= 0.0
         has_car = any(d >= 0 for d in self.vehicle_first_dof)
         on = self.on_span()
+        nan = np.nan
         if has_car:
-            out["car_disp_max"] = float(np.max(self.car_displacement()[w]))
-            out["car_acc_max"] = float(np.max(np.abs(self.car_acceleration()[w])))
             first_car = next(k for k, d in enumerate(self.vehicle_first_dof) if d >= 0)
+            cw = self._car_window(0)
+            out["car_disp_max"] = float(np.max(self.car_displacement()[cw])) if cw.any() else nan
+            out["car_acc_max"] = float(np.max(np.abs(self.car_acceleration()[cw]))) if cw.any() else nan
             a1 = self.vehicle_first_axle[first_car]
             m = w & on[:, a1]
             f = self.contact[m, a1]
-            out["contact_force_w1_min"] = float(f.min()) if f.size else np.nan
-            out["contact_force_w1_max"] = float(f.max()) if f.size else np.nan
+            out["contact_force_w1_min"] = float(f.min()) if f.size else nan
+            out["contact_force_w1_max"] = float(f.max()) if f.size else nan
         else:
             for k in METRICS[:4]:
-                out[k] = np.nan
+                out[k] = nan
         out["bridge_mid_disp_max"] = float(np.max(self.deflection()[w]))
         out["bridge_mid_acc_max"] = float(np.max(np.abs(self.beam_acceleration()[w])))
         out["bridge_mid_moment_max"] = float(np.max(self.moment()[w]))
-        out.update(self._extra(w, on, has_car))
-        out["daf_disp"] = out["bridge_mid_disp_max"] / out["bridge_mid_disp_static"]
-        out["daf_moment"] = out["bridge_mid_moment_max"] / out["bridge_mid_moment_static"]
-        return out
-
-    def _extra(self, w, on, has_car) -> dict:
-        """All-wheelset contact extremes, all-car acceleration and the static peaks."""
-        out = {}
         if has_car:
-            sel = on[w][:, self.car_axles()]
-            f = self.contact[w][:, self.car_axles()][sel]
-            out["contact_force_min"] = float(f.min()) if f.size else np.nan
-            out["contact_force_max"] = float(f.max()) if f.size else np.nan
+            sel = on & self.car_axles()[None, :]
+            f = self.contact[sel]
+            P = np.broadcast_to(self.static_loads, self.contact.shape)[sel]
+            out["contact_force_min"] = float(f.min()) if f.size else nan
+            out["contact_force_max"] = float(f.max()) if f.size else nan
+            out["unloading_ratio_max"] = float(np.max((P - f) / P)) if f.size else nan
             dofs = [d for d in self.vehicle_first_dof if d >= 0]
-            out["car_acc_max_all"] = float(np.max(np.abs(self.qdd[w][:, dofs])))
+            acc = [np.abs(self.qdd[self._car_window(c), d]) for c, d in enumerate(dofs)]
+            acc = [a for a in acc if a.size]
+            out["car_acc_max_all"] = float(max(a.max() for a in acc)) if acc else nan
         else:
-            out["contact_force_min"] = out["contact_force_max"] = out["car_acc_max_all"] = np.nan
+            out["contact_force_min"] = out["contact_force_max"] = out["car_acc_max_all"] = nan
+            out["unloading_ratio_max"] = nan
+        y = self.deck_deflection()[after]
+        acc = np.abs(self.deck_acceleration()[after])
+        out["deck_disp_max"] = float(y.max())
+        i = int(np.argmax(acc))  # first maximum in time, then section order (as the kernel)
+        out["deck_acc_max"] = float(acc.flat[i])
+        out["deck_acc_at"] = float(self.sections[i % acc.shape[1]])
         out.update(static_metrics(self.axle_offsets, self.static_loads, self.bridge))
-        return out
+        derived_metrics(out)
+        return {k: out[k] for k in ALL_METRICS}
 
     def histories(self) -> dict:
         """The standard channels as a dict of arrays (``t`` and the pipeline's channel names)."""

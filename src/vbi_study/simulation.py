@@ -2,10 +2,16 @@
 
 Time integration
 ----------------
-Both integrators march the coupled equations (Eq. 50) from rest in static equilibrium
-(``q = q' = 0``; ``q''(0)`` from ``M(0) q'' = F(0)``).  The first (leading) axle is at the left
-support at ``t = 0``; the crossing window ends when the last axle leaves the right support,
-optionally followed by a free-vibration ``tail``.
+``t = 0`` is the instant the leading axle reaches the left support.  The vehicle starts at
+``t0 = -k_entry dt <= 0`` on an *approach* of rigid track before the bridge that carries the same
+surface profile, in static equilibrium on the profile under its wheels: every suspension is
+undeflected (displacements and rates ``qv = T r``, ``qv' = v T r'`` with ``T`` the least-squares
+solution of ``Kv T = KG^T``), the bridge at rest.  The start-up transient of that state decays on
+the approach (:func:`default_approach`).  Where the profile is zero at every position the
+integrator would evaluate on the approach (smooth track, a dip on the span) the vehicle rests in
+that equilibrium until the first axle meets the bridge, so the approach is not integrated and the
+run starts at ``t = 0`` from rest, as in the paper.  The crossing window ends when the last axle
+leaves the right support, followed by a free-vibration ``tail``.
 
 * **Wilson-theta** (Bathe & Wilson 1976): the equilibrium is enforced at ``t + theta dt``.  The
   time-dependent ``M, C, K`` *and* the load ``F`` are evaluated exactly at ``t + theta dt``
@@ -14,7 +20,7 @@ optionally followed by a free-vibration ``tail``.
   are evaluated at ``t + dt``.
 
 Outputs (displacements, velocities, accelerations and contact forces) are reported at the
-step times ``t_k = k dt``; the contact forces use the mode shapes and irregularity at ``t_k``.
+step times ``t_k = t0 + k dt``; the contact forces use the mode shapes and irregularity at ``t_k``.
 """
 
 from __future__ import annotations
@@ -23,21 +29,31 @@ import math
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
 from . import _kernel
 from ._validate import finite, integer_at_least, non_negative, positive
 from .bridge import Bridge
-from .irregularity import CosineDip, Smooth
+from .irregularity import CosineDip, Smooth, TabulatedProfile
 from .response import Response
 from .vehicles import GRAVITY, vehicle_matrices
 
 METHODS = ("wilson-theta", "newmark")
 
+#: ``solver.tail = "auto"``: this many periods of the first bridge mode after the last axle leaves.
+TAIL_PERIODS = 3.0
+#: The default approach lets the slowest-decaying start-up transient fall to this fraction.
+APPROACH_DECAY = 0.01
+
 
 class ResolutionWarning(UserWarning):
     """The time step does not resolve the highest mode or the shortest irregularity wavelength."""
+
+
+class ModelValidityWarning(UserWarning):
+    """A result lies outside the assumptions of the model (e.g. a wheel lifts off)."""
 
 
 @dataclass(frozen=True)
@@ -55,8 +71,13 @@ class SolverSettings:
         Wilson parameter (>= 1; unconditionally stable from about 1.37; paper: 1.4).
     beta, gamma : float
         Newmark parameters (average acceleration: 1/4, 1/2).
-    tail : float
-        Free-vibration time after the last axle leaves the span [s].
+    tail : float or "auto"
+        Free-vibration time after the last axle leaves the span [s]; ``"auto"`` is
+        :data:`TAIL_PERIODS` periods of the first bridge mode.  Deck metrics cover it.
+    sections : int or None
+        Number of equally spaced deck sections ``x_i = i L / (S + 1)`` where the deck metrics
+        are taken; odd, so that the midspan is one of them.  Default ``4 n + 1`` (at least eight
+        sections per half wave of the highest mode).
     """
 
     method: str = "wilson-theta"
@@ -65,7 +86,8 @@ class SolverSettings:
     theta: float = 1.4
     beta: float = 0.25
     gamma: float = 0.5
-    tail: float = 0.0
+    tail: float | str = 0.0
+    sections: int | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -77,7 +99,29 @@ class SolverSettings:
         positive("solver.beta", self.beta)
         if finite("solver.gamma", self.gamma) < 0.5:
             raise ValueError(f"solver.gamma must be >= 0.5, got {self.gamma!r}")
-        non_negative("solver.tail", self.tail)
+        if self.tail != "auto":
+            non_negative("solver.tail", self.tail)
+        if self.sections is not None:
+            n = integer_at_least("bridge.sections", self.sections, 1)
+            if n % 2 == 0:
+                raise ValueError(f"bridge.sections must be odd so that the midspan is one of them, got {n}")
+            object.__setattr__(self, "sections", n)
+
+    def tail_time(self, bridge: Bridge) -> float:
+        """The free-vibration tail [s] (``"auto"`` resolved on ``bridge``)."""
+        if self.tail == "auto":
+            return TAIL_PERIODS * 2.0 * np.pi / float(bridge.circular_frequencies(1)[0])
+        return float(self.tail)
+
+    def section_count(self) -> int:
+        """Number of deck sections (default ``4 n + 1``)."""
+        return self.sections if self.sections is not None else 4 * self.modes + 1
+
+
+def deck_sections(bridge: Bridge, solver: SolverSettings) -> np.ndarray:
+    """Positions [m] of the deck sections of the deck metrics (midspan included)."""
+    S = solver.section_count()
+    return np.arange(1, S + 1) * bridge.span / (S + 1)
 
 
 def crossing_time(distance: float, speed: float, acceleration: float = 0.0) -> float:
@@ -90,6 +134,20 @@ def crossing_time(distance: float, speed: float, acceleration: float = 0.0) -> f
             f"acceleration {acceleration!r} m/s^2 stops the vehicle before it crosses "
             f"({distance:.3f} m at {speed!r} m/s)")
     return (math.sqrt(disc) - speed) / acceleration
+
+
+def approach_time(distance: float, speed: float, acceleration: float = 0.0) -> float:
+    """Time [s] before ``t = 0`` at which the leading axle was ``distance`` before the bridge."""
+    if distance == 0.0:
+        return 0.0
+    if acceleration == 0.0:
+        return distance / speed
+    disc = speed * speed - 2.0 * acceleration * distance
+    if disc <= 0.0:
+        raise ValueError(
+            f"approach: at {acceleration!r} m/s^2 the vehicle would have been at rest before the "
+            f"{distance:.3f} m approach; shorten it")
+    return (speed - math.sqrt(disc)) / acceleration
 
 
 @lru_cache(maxsize=128)
@@ -121,10 +179,42 @@ def _prepared(vehicle, gravity: float):
     Kv2 = np.array([vm.Kv[d:d + 2, d:d + 2] for d in cdof]).reshape(ncar, 2, 2)
     cars = [k for k, d in enumerate(vm.vehicle_first_dof) if d >= 0]
     a1 = int(vm.vehicle_first_axle[cars[0]]) if cars else 0
-    arrays = dict(offs=vm.axle_offsets.astype(float), P=vm.P.astype(float), Mw=vm.Mw, Cs=vm.Cs,
+    offs = vm.axle_offsets.astype(float)
+    front = np.array([offs[adof == d].min() for d in cdof]) if ncar else np.zeros(0)
+    rear = np.array([offs[adof == d].max() for d in cdof]) if ncar else np.zeros(0)
+    arrays = dict(offs=offs, P=vm.P.astype(float), Mw=vm.Mw, Cs=vm.Cs,
                   Ks=vm.Ks, pptr=pptr, pidx=np.array(pidx, dtype=np.int64), adof=adof, KG2=KG2,
-                  CG2=CG2, Mv2=Mv2, Cv2=Cv2, Kv2=Kv2, cdof=cdof, a1=a1)
+                  CG2=CG2, Mv2=Mv2, Cv2=Cv2, Kv2=Kv2, cdof=cdof, a1=a1, car_front=front,
+                  car_rear=rear, decay=_decay_rate(Mv2, Cv2, Kv2))
     return vm, arrays
+
+
+def _decay_rate(Mv2, Cv2, Kv2) -> float:
+    """Slowest decay rate ``min(-Re lambda)`` [1/s] of the cars' suspension modes (wheelsets
+    held), ignoring modes without stiffness (never excited); 0 for an undamped car."""
+    rate = np.inf
+    for M, C, K in zip(Mv2, Cv2, Kv2):
+        keep = np.flatnonzero(np.diag(K) > 0)
+        if keep.size == 0:
+            continue
+        M, C, K = M[np.ix_(keep, keep)], C[np.ix_(keep, keep)], K[np.ix_(keep, keep)]
+        m = len(keep)
+        Minv = np.linalg.inv(M)
+        A = np.block([[np.zeros((m, m)), np.eye(m)], [-Minv @ K, -Minv @ C]])
+        rate = min(rate, float(np.min(-np.linalg.eigvals(A).real)))
+    return rate
+
+
+def default_approach(vehicle, speed: float, gravity: float = GRAVITY) -> float:
+    """Default approach [m]: the distance covered at ``speed`` while the slowest suspension mode
+    of any car decays to :data:`APPROACH_DECAY` of its start-up amplitude,
+    ``v ln(1 / APPROACH_DECAY) / min(zeta_k omega_k)`` (0 for moving forces and for undamped cars,
+    whose transient never decays: give ``approach`` explicitly for those)."""
+    _, arr = _prepared(vehicle, gravity)
+    rate = arr["decay"]
+    if not np.isfinite(rate) or rate <= 0.0:
+        return 0.0
+    return float(speed) * math.log(1.0 / APPROACH_DECAY) / rate
 
 
 def _check_resolution(bridge, solver, speed, irregularity, stacklevel=3):
@@ -145,12 +235,23 @@ def _check_resolution(bridge, solver, speed, irregularity, stacklevel=3):
                 ResolutionWarning, stacklevel=stacklevel)
 
 
+class Timing(NamedTuple):
+    """The time grid of a run: ``t_k = (k - k_entry) dt`` for ``k = 0 .. nsteps``."""
+
+    t_cross: float  #: last axle leaves the right support [s]
+    nsteps: int  #: number of steps, approach included
+    k_entry: int  #: approach steps (``t = 0`` is step ``k_entry``)
+    tail: float  #: free-vibration time after ``t_cross`` [s]
+
+
 def time_grid(vehicle_length: float, bridge: Bridge, speed: float, acceleration: float,
-              solver: SolverSettings) -> tuple[float, int]:
-    """Crossing time [s] and number of steps of a run."""
+              solver: SolverSettings, approach: float = 0.0) -> Timing:
+    """Crossing time and steps of a run (``approach`` [m] before the bridge)."""
     t_cross = crossing_time(bridge.span + vehicle_length, speed, acceleration)
-    nsteps = max(1, int(math.ceil((t_cross + solver.tail) / solver.dt - 1e-9)))
-    return t_cross, nsteps
+    tail = solver.tail_time(bridge)
+    after = max(1, int(math.ceil((t_cross + tail) / solver.dt - 1e-9)))
+    k_entry = int(math.ceil(approach_time(approach, speed, acceleration) / solver.dt - 1e-9)) if approach > 0 else 0
+    return Timing(t_cross, after + k_entry, k_entry, tail)
 
 
 def irregularity_samples(irregularity, offsets, speed, acceleration, times) -> np.ndarray:
@@ -167,22 +268,135 @@ def _method(solver):
     return _kernel.NEWMARK, solver.beta, solver.gamma
 
 
-def _surface_arrays(irregularity, solver, offsets, speed, acceleration, times):
-    """Kernel encoding of a profile: (kind, params, samples at evaluation times, at outputs)."""
-    na = len(offsets)
-    none = np.zeros((1, 3, na))
+def _level_offset(solver) -> float:
+    """Time of the equilibrium level after the step start [s] (theta dt or dt)."""
+    return solver.theta * solver.dt if solver.method == "wilson-theta" else solver.dt
+
+
+def _positions(offsets, speed, acceleration, times):
+    s = speed * times + 0.5 * acceleration * times**2
+    return s[:, None] - offsets[None, :]
+
+
+def path_extent(offsets, speed, acceleration, timing: Timing, solver: SolverSettings):
+    """``(x_min, x_max)`` [m]: every position where a run evaluates the surface."""
+    t0 = -timing.k_entry * solver.dt
+    t1 = (timing.nsteps - timing.k_entry) * solver.dt + _level_offset(solver)
+    x = _positions(np.array([offsets.min(), offsets.max()]), speed, acceleration, np.array([t0, t1]))
+    return float(x.min()), float(x.max())
+
+
+def needs_approach(irregularity, vm, arr, speed, acceleration, timing: Timing, solver) -> bool:
+    """Whether the profile is non-zero anywhere before the bridge where the integrator would
+    evaluate it on the approach (otherwise the vehicle rests in equilibrium there, and the run
+    starts at ``t = 0`` from rest)."""
+    if timing.k_entry == 0 or vm.n_dof == 0:
+        return False
+    start = getattr(irregularity, "support_start", None)
+    if start is not None:
+        return bool(start < 0.0)
+    # any other profile object: look at the positions before the bridge the kernel would evaluate
+    k = np.arange(timing.k_entry + 1)
+    times = np.concatenate([(k - timing.k_entry) * solver.dt,
+                            (k[:-1] - timing.k_entry) * solver.dt + _level_offset(solver)])
+    x = _positions(arr["offs"], speed, acceleration, times)
+    x = x[x < 0.0]
+    return any(bool(np.any(np.asarray(c) != 0.0)) for c in irregularity.evaluate(x))
+
+
+def initial_state(arr, n_modes: int, r, r1, speed: float):
+    """State at the start of the approach: each car in static equilibrium on the profile under
+    its wheels (suspension undeflected, so the bogies' displacements ``r`` and rates ``v r'`` are
+    followed exactly), bridge at rest.  Returns ``U0, V0, A0`` of length ``2 ncar + n``."""
+    ncar = len(arr["cdof"])
+    N = 2 * ncar + n_modes
+    U0, V0, A0 = np.zeros(N), np.zeros(N), np.zeros(N)
+    for c, d in enumerate(arr["cdof"]):
+        axles = np.flatnonzero(arr["adof"] == d)
+        K, C, M = arr["Kv2"][c], arr["Cv2"][c], arr["Mv2"][c]
+        rhs = arr["KG2"][axles].T @ r[axles]
+        rhs_v = arr["KG2"][axles].T @ (speed * r1[axles])
+        U0[d:d + 2] = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        V0[d:d + 2] = np.linalg.lstsq(K, rhs_v, rcond=None)[0]
+        F = rhs + arr["CG2"][axles].T @ (speed * r1[axles])
+        A0[d:d + 2] = np.linalg.solve(M, F - C @ V0[d:d + 2] - K @ U0[d:d + 2])
+    return U0, V0, A0
+
+
+def tabulated(irregularity, extent):
+    """A random profile as its table over ``extent`` (the kernel's form); others unchanged."""
+    if hasattr(irregularity, "tabulate"):
+        h = irregularity.node_spacing()
+        return irregularity.tabulate(extent[0] - 2 * h, extent[1] + 2 * h)
+    return irregularity
+
+
+_EMPTY_TABLE = np.zeros((2, 4))
+
+
+def surface_encoding(irregularity):
+    """Kernel encoding ``(kind, params, table)`` of a smooth, dip or tabulated profile, or None."""
     if isinstance(irregularity, Smooth):
-        return 0, np.zeros(3), none, none
+        return _kernel.SMOOTH, np.zeros(3), _EMPTY_TABLE
     if isinstance(irregularity, CosineDip):
-        return 1, np.array([irregularity.depth, irregularity.length, irregularity.position]), none, none
-    tau = solver.theta * solver.dt if solver.method == "wilson-theta" else solver.dt
-    return (2, np.zeros(3), irregularity_samples(irregularity, offsets, speed, acceleration, times[:-1] + tau),
-            irregularity_samples(irregularity, offsets, speed, acceleration, times))
+        return _kernel.DIP, np.array([irregularity.depth, irregularity.length, irregularity.position]), _EMPTY_TABLE
+    if isinstance(irregularity, TabulatedProfile):
+        return _kernel.TABLE, np.array([irregularity.x0, irregularity.h, 0.0]), irregularity.table
+    return None
+
+
+class RunPlan(NamedTuple):
+    """Everything the kernel needs about one run beyond the shared vehicle data."""
+
+    timing: Timing
+    times: np.ndarray
+    irregularity: object  #: the profile as the kernel sees it (random profiles tabulated)
+    init: bool
+    U0: np.ndarray
+    V0: np.ndarray
+    A0: np.ndarray
+    car_in: np.ndarray
+    car_out: np.ndarray
+    sections: np.ndarray
+    approach: float  #: length integrated before the bridge [m] (0 when not needed)
+
+
+def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity, approach=None) -> RunPlan:
+    """Time grid, approach, initial state, windows and surface of one run (validated inputs)."""
+    vm, arr = _prepared(vehicle, gravity)
+    if approach is None:
+        approach = default_approach(vehicle, speed, gravity)
+    approach = non_negative("approach", approach)
+    timing = time_grid(vm.length, bridge, speed, acceleration, solver, approach)
+    if not needs_approach(irregularity, vm, arr, speed, acceleration, timing, solver):
+        timing = timing._replace(nsteps=timing.nsteps - timing.k_entry, k_entry=0)
+    dt = solver.dt
+    times = (np.arange(timing.nsteps + 1) - timing.k_entry) * dt
+    if acceleration < 0.0 and np.any(speed + acceleration * times < 0.0):
+        # the vehicle must not reverse within the window (a tail on a braking train stops at rest)
+        raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
+                         "shorten solver.tail")
+    irr = tabulated(irregularity, path_extent(arr["offs"], speed, acceleration, timing, solver))
+    N = vm.n_dof + solver.modes
+    init = timing.k_entry > 0
+    if init:
+        x = _positions(arr["offs"], speed, acceleration, times[:1])[0]
+        r, r1, _ = (np.asarray(z, dtype=float) for z in irr.evaluate(x))
+        U0, V0, A0 = initial_state(arr, solver.modes, r, r1, speed + acceleration * times[0])
+    else:
+        U0 = V0 = A0 = np.zeros(N)
+    slack = 1e-12
+    car_in = np.array([crossing_time(f, speed, acceleration) if f > 0 else 0.0 for f in arr["car_front"]])
+    car_out = np.array([crossing_time(bridge.span + b, speed, acceleration) for b in arr["car_rear"]])
+    t0 = float(times[0])
+    return RunPlan(timing, times, irr, init, U0, V0, A0, car_in * (1.0 - slack), car_out * (1.0 + slack),
+                   deck_sections(bridge, solver), -(speed * t0 + 0.5 * acceleration * t0 * t0))
 
 
 def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0,
              irregularity=None, solver: SolverSettings | None = None,
-             gravity: float = GRAVITY, check_resolution: bool = True) -> Response:
+             gravity: float = GRAVITY, check_resolution: bool = True,
+             approach: float | None = None) -> Response:
     """Run ``vehicle`` across ``bridge`` and return the :class:`~vbi_study.response.Response`.
 
     Parameters
@@ -193,15 +407,20 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
         Speed ``v`` [m/s] of the leading axle when it reaches the left support (> 0).
     acceleration : float
         Constant longitudinal acceleration ``a`` [m/s^2] (default 0).
-    irregularity : Smooth, CosineDip or SampledProfile
-        Surface profile ``r(x)`` (default smooth).
+    irregularity : Smooth, CosineDip, SampledProfile, RandomProfile or any object with
+        ``evaluate(x) -> (r, r', r'')`` and ``shortest_wavelength``
+        Surface profile ``r(x)`` [m] along the whole path, approach included (default smooth).
     solver : SolverSettings
-        Integrator, time step, number of modes, tail.
+        Integrator, time step, number of modes, tail, deck sections.
     gravity : float
         ``g`` [m/s^2] used for the static axle loads (default 9.81).
     check_resolution : bool
         Warn (:class:`ResolutionWarning`) when ``dt`` under-resolves the highest mode or the
         shortest irregularity wavelength.
+    approach : float or None
+        Length [m] of rigid track before the bridge on which the vehicle starts in static
+        equilibrium on the profile (default :func:`default_approach`).  Not integrated where the
+        profile is zero there (see the module docstring).
     """
     if not isinstance(bridge, Bridge):
         raise ValueError(f"bridge must be a Bridge, got {type(bridge).__name__}")
@@ -213,35 +432,43 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
     vm, arr = _prepared(vehicle, gravity)
     if check_resolution:
         _check_resolution(bridge, solver, speed, irregularity)
+    plan = plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity, approach)
     n = solver.modes
-    t_cross, nsteps = time_grid(vm.length, bridge, speed, acceleration, solver)
-    dt = solver.dt
+    timing, times, nsteps = plan.timing, plan.times, plan.timing.nsteps
     kw = bridge.wavenumbers(n)
     Mb, Cb, Kb = bridge.modal_matrices(n)
     na = vm.n_axles
     N = vm.n_dof + n
-    times = np.arange(nsteps + 1) * dt
-    if acceleration < 0.0:
-        # the vehicle must not reverse within the window (a tail on a braking train stops at rest)
-        if np.any(speed + acceleration * times < 0.0):
-            raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
-                             "shorten solver.tail")
-    kind, par, rr_e, rr_o = _surface_arrays(irregularity, solver, arr["offs"], speed, acceleration, times)
+    enc = surface_encoding(plan.irregularity)
+    none = np.zeros((1, 3, na))
+    if enc is None:  # any other profile object: samples at every evaluation time
+        kind, par, table = _kernel.SAMPLES, np.zeros(3), _EMPTY_TABLE
+        tau = _level_offset(solver)
+        rr_e = irregularity_samples(plan.irregularity, arr["offs"], speed, acceleration, times[:-1] + tau)
+        rr_o = irregularity_samples(plan.irregularity, arr["offs"], speed, acceleration, times)
+    else:
+        (kind, par, table), rr_e, rr_o = enc, none, none
     U = np.empty((1, nsteps + 1, N))
     V = np.empty((1, nsteps + 1, N))
     A = np.empty((1, nsteps + 1, N))
     Q = np.empty((1, nsteps + 1, na))
+    U[0, 0], V[0, 0], A[0, 0] = plan.U0, plan.V0, plan.A0
     method, p1, p2 = _method(solver)
-    peaks = np.empty((1, 10))
-    _kernel.integrate(method, p1, p2, dt, nsteps, speed, acceleration, bridge.span, kw, Mb, Cb, Kb,
-                      arr["offs"], arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"],
-                      arr["pidx"], arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"],
-                      arr["Kv2"], arr["cdof"], np.array([kind]), par[None, :], rr_e, rr_o, True,
-                      U, V, A, Q, t_cross, arr["a1"], bridge.EI, peaks, True)
+    peaks = np.empty((1, _kernel.N_PEAKS))
+    sec_x = plan.sections
+    sec_phi = np.ascontiguousarray(bridge.mode_shapes(sec_x, n))
+    _kernel.integrate(method, p1, p2, solver.dt, nsteps, timing.k_entry, speed, acceleration,
+                      bridge.span, kw, Mb, Cb, Kb, arr["offs"], arr["P"], arr["Mw"], arr["Cs"],
+                      arr["Ks"], arr["pptr"], arr["pidx"], arr["adof"], arr["KG2"], arr["CG2"],
+                      arr["Mv2"], arr["Cv2"], arr["Kv2"], arr["cdof"], plan.car_in, plan.car_out,
+                      np.array([kind]), par[None, :], rr_e, rr_o, table, np.zeros(1, np.int64),
+                      np.array([table.shape[0]]), True, plan.init, U, V, A, Q, timing.t_cross,
+                      arr["a1"], bridge.EI, sec_phi, sec_x, peaks, True)
     U, V, A, Q = U[0], V[0], A[0], Q[0]
     return Response(t=times, q=U, qd=V, qdd=A, contact=Q, bridge=bridge, modes=n,
                     n_vehicle_dof=vm.n_dof, axle_offsets=arr["offs"], speed=speed,
-                    acceleration=acceleration, crossing_time=t_cross,
+                    acceleration=acceleration, crossing_time=timing.t_cross,
                     vehicle_first_axle=vm.vehicle_first_axle,
                     vehicle_first_dof=vm.vehicle_first_dof,
-                    static_loads=arr["P"])
+                    static_loads=arr["P"], sections=sec_x, car_windows=np.stack([plan.car_in, plan.car_out], 1),
+                    kernel_peaks=peaks[0].copy())

@@ -20,6 +20,7 @@ derivatives of the same sum.  The same seed always gives the same profile.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -131,12 +132,75 @@ class RandomProfile:
         res = tuple(o.reshape(x.shape) for o in out)
         return res if derivatives else res[0]
 
-    def sampled(self, x0: float, x1: float, step: float | None = None):
-        """A :class:`~vbi_study.irregularity.SampledProfile` of this profile on [x0, x1] with a
-        step of at most a twentieth of the shortest wavelength (cheap for long trains)."""
-        from .irregularity import SampledProfile
+    @property
+    def std(self) -> float:
+        """Standard deviation of the profile [m], ``sqrt(sum a_k^2 / 2)``."""
+        return float(np.sqrt(self.target_variance))
 
-        h = step or self.band[0] / 20.0
-        xs = np.linspace(x0, x1, int(np.ceil((x1 - x0) / h)) + 1)
-        return SampledProfile(xs, self.evaluate(xs, derivatives=False), label=f"{self.spectrum.name}",
-                              seed=self.seed)
+    def node_spacing(self) -> float:
+        """Default node spacing of :meth:`tabulate` [m]: the shortest wavelength / 32.
+
+        At this spacing the cubic Hermite interpolation of ``r`` is within about 2e-7 of the
+        profile's standard deviation (``r'`` and ``r''`` within about 2e-6 and 5e-6 of theirs),
+        measured on the FRA and German spectra; :meth:`tabulate` also returns the a-priori bound."""
+        return float(self.band[0]) / NODES_PER_WAVELENGTH
+
+    def tabulate(self, x0: float, x1: float, h: float | None = None):
+        """The exact sum and its first three derivatives at the nodes ``x0 + i h`` covering
+        ``[x0, x1]``, as a :class:`~vbi_study.irregularity.TabulatedProfile`.
+
+        The sum over equally spaced ``Omega_k = w0 + k dOmega`` at equally spaced nodes
+        ``x_j = x0 + j h`` is ``Re(exp(i w0 x_j) sum_k b_k exp(i k j dOmega h))``, a chirp-z
+        transform computed with FFTs (Bluestein): about ``(N + m) log(N + m)`` operations for
+        ``N`` components and ``m`` nodes instead of ``N m``, exact to round-off at the nodes.
+        ``error_bound`` is the interpolation bound ``h^4 / 384 * sum a_k Omega_k^4`` on ``r``.
+        """
+        from .irregularity import TabulatedProfile
+
+        h = float(h or self.node_spacing())
+        x0 = float(x0)
+        m = max(2, int(np.ceil((float(x1) - x0) / h)) + 1)
+        m = -(-m // _NODE_BLOCK) * _NODE_BLOCK  # a few node counts only: chirp filters are reused
+        w, a, phi = self.omega, self.amplitude, self.phase
+        dw = float(w[1] - w[0]) if len(w) > 1 else 1.0
+        k = np.arange(len(w))
+        base = a * np.exp(1j * (phi + k * dw * x0))
+        b = np.stack([base * (1j * w) ** d for d in range(4)])
+        X = _chirp_sums(b, dw * h, m)
+        xj = x0 + np.arange(m) * h
+        table = np.real(np.exp(1j * w[0] * xj) * X).T
+        bound = h**4 / 384.0 * float(np.sum(a * w**4))
+        return TabulatedProfile(x0, h, table, shortest_wavelength=float(self.band[0]),
+                                error_bound=bound, label=self.spectrum.name, seed=self.seed)
+
+
+#: Nodes per shortest wavelength of :meth:`RandomProfile.tabulate`.
+NODES_PER_WAVELENGTH = 32
+_NODE_BLOCK = 256
+
+
+@lru_cache(maxsize=64)
+def _chirp_filter(alpha: float, n: int, m: int):
+    """FFT of the Bluestein chirp for ``n`` inputs and ``m`` outputs (cached per study)."""
+    from scipy import fft
+
+    size = fft.next_fast_len(n + m - 1)
+    idx = np.arange(size)
+    lag = np.where(idx < m, idx, idx - size).astype(np.float64)  # lags -(n-1)..(m-1)
+    chirp = np.exp(-0.5j * alpha * lag * lag)
+    chirp[m:size - n + 1] = 0.0
+    return size, fft.fft(chirp)
+
+
+def _chirp_sums(b, alpha: float, m: int):
+    """``X[d, j] = sum_k b[d, k] exp(i alpha j k)`` for ``j < m`` (Bluestein's algorithm)."""
+    from scipy import fft
+
+    n = b.shape[1]
+    size, W = _chirp_filter(float(alpha), n, m)
+    k = np.arange(n, dtype=np.float64)
+    u = np.zeros((b.shape[0], size), dtype=complex)
+    u[:, :n] = b * np.exp(0.5j * alpha * k * k)
+    y = fft.ifft(fft.fft(u, axis=1) * W, axis=1)[:, :m]
+    j = np.arange(m, dtype=np.float64)
+    return y * np.exp(0.5j * alpha * j * j)
