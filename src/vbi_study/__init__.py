@@ -6,18 +6,19 @@ kernel): model descriptions are frozen dataclasses and :func:`simulate` returns 
 """
 
 from .bridge import Bridge
-from .irregularity import CosineDip, SampledProfile, Smooth
+from .irregularity import CosineDip, SampledProfile, Smooth, TabulatedProfile
 from .presets import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, LOU_ZENG_2007_SECTION4_BRIDGE,
                       LOU_ZENG_2007_SECTION4_CAR, LOU_ZENG_2007_SPEED)
 from .response import METRICS, Response
-from .simulation import ResolutionWarning, SolverSettings, simulate
+from .simulation import ModelValidityWarning, ResolutionWarning, SolverSettings, simulate
 from .vehicles import FreightCar, MovingForces, Train
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Bridge", "CosineDip", "SampledProfile", "Smooth", "FreightCar", "MovingForces", "Train",
-    "SolverSettings", "simulate", "Response", "METRICS", "ResolutionWarning",
+    "SolverSettings", "simulate", "Response", "METRICS", "ResolutionWarning", "ModelValidityWarning",
+    "TabulatedProfile",
     "LOU_ZENG_2007_BRIDGE", "LOU_ZENG_2007_CAR", "LOU_ZENG_2007_SECTION4_BRIDGE",
     "LOU_ZENG_2007_SECTION4_CAR", "LOU_ZENG_2007_SPEED", "__version__",
 ]

@@ -89,6 +89,48 @@ def _hermite(tab, i, c, u, h):
             + (3.0 * u2 - 2.0 * u3) * tab[i + 1, c] + (u3 - u2) * h * tab[i + 1, c + 1])
 
 
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _surface(kind, par, rr, row, tab, base, tlen, offs, s, lo, hi, full, pidx, r, r1, r2):
+    """r, r', r'' of one run under the axles ``lo..hi`` (all, or the listed ``pidx``) with the
+    leading axle at ``s``: smooth, cosine dip (``par = depth, length, position``), samples
+    ``rr[row]`` or a table (rows ``base..base + tlen`` of ``tab`` on ``par = x0, h``)."""
+    if kind == TABLE:
+        x0t, ht = par[0], par[1]
+        last = tlen - 2
+        for ia in range(lo, hi):
+            a = ia if full else pidx[ia]
+            qx = (s - offs[a] - x0t) / ht
+            ic = int(np.floor(qx))
+            ic = 0 if ic < 0 else (last if ic > last else ic)
+            u = qx - ic
+            r[a] = _hermite(tab, base + ic, 0, u, ht)
+            r1[a] = _hermite(tab, base + ic, 1, u, ht)
+            r2[a] = _hermite(tab, base + ic, 2, u, ht)
+    elif kind == SAMPLES:
+        for ia in range(lo, hi):
+            a = ia if full else pidx[ia]
+            r[a] = rr[row, 0, a]
+            r1[a] = rr[row, 1, a]
+            r2[a] = rr[row, 2, a]
+    else:
+        for ia in range(lo, hi):
+            a = ia if full else pidx[ia]
+            r[a] = 0.0
+            r1[a] = 0.0
+            r2[a] = 0.0
+        if kind == DIP:
+            depth, la, xc = par[0], par[1], par[2]
+            kd = 2.0 * np.pi / la
+            for ia in range(lo, hi):
+                a = ia if full else pidx[ia]
+                xi = s - offs[a] - (xc - 0.5 * la)
+                if 0.0 <= xi <= la:
+                    cx = np.cos(kd * xi)
+                    r[a] = 0.5 * depth * (1.0 - cx)
+                    r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
+                    r2[a] = 0.5 * depth * kd * kd * cx
+
+
 @njit(cache=True, error_model="numpy")
 def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs,
               Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, car_in, car_out, irr_kind,
@@ -120,7 +162,7 @@ def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, o
     nd = N - n
     kmax = na + 2 * ncar
     work = np.zeros(n * (2 * kmax + n + 3 + 2 * max(nd, 1) + 2 * na) + kmax * (kmax + 1)
-                    + 4 * N + 11 * na + 8 * max(ncar, 1))
+                    + 4 * N + 11 * na + 12 * max(ncar, 1))
     ipiv = np.zeros(max(n, kmax), dtype=np.int64)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
@@ -179,6 +221,7 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
     so = work[o:o + na]; o += na
     co = work[o:o + na]; o += na
     Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
+    Dl = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
@@ -217,9 +260,81 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
         u1 = u2 = u3 = 0.0
     dense = False
     kr = 0
+    # approach steps whose every time level has all axles before the bridge: the bridge stays at
+    # rest and only the cars' own 2x2 blocks are solved (the full step reduces to this exactly)
+    k_light = 0
+    while k_light < k_entry and (k_light - k_entry + max(th, 1.0)) * dt < 0.0:
+        k_light += 1
+    for c in range(ncar):
+        d00 = Kv2[c, 0, 0] + a0 * Mv2[c, 0, 0] + a1c * Cv2[c, 0, 0]
+        d01 = Kv2[c, 0, 1] + a0 * Mv2[c, 0, 1] + a1c * Cv2[c, 0, 1]
+        d10 = Kv2[c, 1, 0] + a0 * Mv2[c, 1, 0] + a1c * Cv2[c, 1, 0]
+        d11 = Kv2[c, 1, 1] + a0 * Mv2[c, 1, 1] + a1c * Cv2[c, 1, 1]
+        det = d00 * d11 - d01 * d10
+        Dl[c, 0] = d11 / det
+        Dl[c, 1] = -d01 / det
+        Dl[c, 2] = -d10 / det
+        Dl[c, 3] = d00 / det
 
     k = -1  # step index; -1 is the initial state
     while k < nsteps:
+        if 0 <= k < k_light:
+            i0 = k if record else k & 1
+            i1 = k + 1 if record else (k + 1) & 1
+            te = (k - k_entry) * dt + tau
+            s = v0 * te + 0.5 * acc * te * te
+            v = v0 + acc * te
+            to = (k + 1 - k_entry) * dt
+            so_ = v0 * to + 0.5 * acc * to * to
+            vo = v0 + acc * to
+            for ir in range(NR):
+                _surface(irr_kind[ir], irr_par[ir], rr_e, k, tab, tab_ptr[ir], tab_len[ir], offs, s,
+                         0, na, True, pidx, r, r1, r2)
+                for c in range(ncar):
+                    d = cdof[c]
+                    for i in range(2):
+                        p[i] = a0 * U[ir, i0, d + i] + cp2 * V[ir, i0, d + i] + cp3 * Acc[ir, i0, d + i]
+                        q[i] = a1c * U[ir, i0, d + i] + cq2 * V[ir, i0, d + i] + cq3 * Acc[ir, i0, d + i]
+                    for i in range(2):
+                        R[i] = 0.0
+                        for j in range(2):
+                            R[i] += Mv2[c, i, j] * p[j] + Cv2[c, i, j] * q[j]
+                    for a in range(na):
+                        if adof[a] == d:
+                            R[0] += KG2[a, 0] * r[a] + v * CG2[a, 0] * r1[a]
+                            R[1] += KG2[a, 1] * r[a] + v * CG2[a, 1] * r1[a]
+                    x[d] = Dl[c, 0] * R[0] + Dl[c, 1] * R[1]
+                    x[d + 1] = Dl[c, 2] * R[0] + Dl[c, 3] * R[1]
+                for i in range(nd, N):
+                    x[i] = 0.0
+                if method == WILSON:
+                    for i in range(N):
+                        an = u1 * (x[i] - U[ir, i0, i]) - u2 * V[ir, i0, i] + u3 * Acc[ir, i0, i]
+                        U[ir, i1, i] = U[ir, i0, i] + dt * V[ir, i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[ir, i0, i])
+                        V[ir, i1, i] = V[ir, i0, i] + 0.5 * dt * (an + Acc[ir, i0, i])
+                        Acc[ir, i1, i] = an
+                else:
+                    for i in range(N):
+                        an = a0 * (x[i] - U[ir, i0, i]) - a2 * V[ir, i0, i] - a3 * Acc[ir, i0, i]
+                        V[ir, i1, i] = V[ir, i0, i] + dt * ((1.0 - gamma) * Acc[ir, i0, i] + gamma * an)
+                        U[ir, i1, i] = x[i]
+                        Acc[ir, i1, i] = an
+                if record:  # contact forces on rigid track, P - Mw w'' - Ks w - Cs w' + KG qv + CG qv'
+                    _surface(irr_kind[ir], irr_par[ir], rr_o, k + 1, tab, tab_ptr[ir], tab_len[ir], offs,
+                             so_, 0, na, True, pidx, r, r1, r2)
+                    for a in range(na):
+                        f = P[a]
+                        for kk in range(pptr[a], pptr[a + 1]):
+                            b = pidx[kk]
+                            f -= (Mw[a, b] * (vo * vo * r2[b] + acc * r1[b]) + Ks[a, b] * r[b]
+                                  + Cs[a, b] * vo * r1[b])
+                        d = adof[a]
+                        if d >= 0:
+                            f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
+                                  + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
+                        Q[ir, i1, a] = f
+            k += 1
+            continue
         if k < 0:
             levels = 1
             i0 = 0
@@ -367,48 +482,8 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                     _lu(S, ipiv, kr)
             for ir in range(NR):
                 # ---- surface r, r', r'' under the axles evaluated at this level ---------------
-                kind = irr_kind[ir]
-                if kind == TABLE:
-                    x0t, ht = irr_par[ir, 0], irr_par[ir, 1]
-                    base = tab_ptr[ir]
-                    last = tab_len[ir] - 2
-                    for ia in range(lo, hi):
-                        a = ia if full else pidx[ia]
-                        qx = (s - offs[a] - x0t) / ht
-                        ic = int(np.floor(qx))
-                        ic = 0 if ic < 0 else (last if ic > last else ic)
-                        u = qx - ic
-                        r[a] = _hermite(tab, base + ic, 0, u, ht)
-                        r1[a] = _hermite(tab, base + ic, 1, u, ht)
-                        r2[a] = _hermite(tab, base + ic, 2, u, ht)
-                elif kind == SAMPLES:
-                    for ia in range(lo, hi):
-                        a = ia if full else pidx[ia]
-                        if k >= 0 and level == 0:
-                            r[a] = rr_e[row, 0, a]
-                            r1[a] = rr_e[row, 1, a]
-                            r2[a] = rr_e[row, 2, a]
-                        else:
-                            r[a] = rr_o[row, 0, a]
-                            r1[a] = rr_o[row, 1, a]
-                            r2[a] = rr_o[row, 2, a]
-                else:
-                    for ia in range(lo, hi):
-                        a = ia if full else pidx[ia]
-                        r[a] = 0.0
-                        r1[a] = 0.0
-                        r2[a] = 0.0
-                    if kind == DIP:
-                        depth, la, xc = irr_par[ir, 0], irr_par[ir, 1], irr_par[ir, 2]
-                        kd = 2.0 * np.pi / la
-                        for ia in range(lo, hi):
-                            a = ia if full else pidx[ia]
-                            xi = s - offs[a] - (xc - 0.5 * la)
-                            if 0.0 <= xi <= la:
-                                cx = np.cos(kd * xi)
-                                r[a] = 0.5 * depth * (1.0 - cx)
-                                r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
-                                r2[a] = 0.5 * depth * kd * kd * cx
+                _surface(irr_kind[ir], irr_par[ir], rr_e if (k >= 0 and level == 0) else rr_o, row,
+                         tab, tab_ptr[ir], tab_len[ir], offs, s, lo, hi, full, pidx, r, r1, r2)
                 if solve:
                     # ---- right-hand side R = F(te) + M(te) p + C(te) q of this run -----------
                     if k < 0:

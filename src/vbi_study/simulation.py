@@ -325,9 +325,9 @@ def initial_state(arr, n_modes: int, r, r1, speed: float):
 
 def tabulated(irregularity, extent):
     """A random profile as its table over ``extent`` (the kernel's form); others unchanged."""
-    if hasattr(irregularity, "tabulate"):
+    if hasattr(irregularity, "covering"):
         h = irregularity.node_spacing()
-        return irregularity.tabulate(extent[0] - 2 * h, extent[1] + 2 * h)
+        return irregularity.covering(extent[0] - 2 * h, extent[1] + 2 * h)
     return irregularity
 
 
@@ -391,6 +391,14 @@ def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity
     t0 = float(times[0])
     return RunPlan(timing, times, irr, init, U0, V0, A0, car_in * (1.0 - slack), car_out * (1.0 + slack),
                    deck_sections(bridge, solver), -(speed * t0 + 0.5 * acceleration * t0 * t0))
+
+
+def warn_contact_loss(contact_min: float, stacklevel: int = 2):
+    """Warn (:class:`ModelValidityWarning`) when a contact force on the span went below zero."""
+    if np.isfinite(contact_min) and contact_min < 0.0:
+        warnings.warn(f"a wheel's contact force on the span reaches {contact_min:.4g} N < 0: the wheel "
+                      "would lift off and the permanent-contact model no longer holds",
+                      ModelValidityWarning, stacklevel=stacklevel + 1)
 
 
 def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0,
@@ -465,6 +473,7 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
                       np.array([table.shape[0]]), True, plan.init, U, V, A, Q, timing.t_cross,
                       arr["a1"], bridge.EI, sec_phi, sec_x, peaks, True)
     U, V, A, Q = U[0], V[0], A[0], Q[0]
+    warn_contact_loss(peaks[0, _kernel.P_CF_MIN], stacklevel=2)
     return Response(t=times, q=U, qd=V, qdd=A, contact=Q, bridge=bridge, modes=n,
                     n_vehicle_dof=vm.n_dof, axle_offsets=arr["offs"], speed=speed,
                     acceleration=acceleration, crossing_time=timing.t_cross,

@@ -85,6 +85,7 @@ class RandomProfile:
     omega: np.ndarray = field(default=None, repr=False)
     amplitude: np.ndarray = field(default=None, repr=False)
     phase: np.ndarray = field(default=None, repr=False)
+    _tables: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         lo_w, hi_w = (positive("irregularity.band", b) for b in self.band)
@@ -108,6 +109,11 @@ class RandomProfile:
     @property
     def shortest_wavelength(self) -> float:
         return float(self.band[0])
+
+    @property
+    def support_start(self) -> float:
+        """The profile is non-zero everywhere (``-inf``)."""
+        return -np.inf
 
     @property
     def target_variance(self) -> float:
@@ -165,13 +171,28 @@ class RandomProfile:
         dw = float(w[1] - w[0]) if len(w) > 1 else 1.0
         k = np.arange(len(w))
         base = a * np.exp(1j * (phi + k * dw * x0))
-        b = np.stack([base * (1j * w) ** d for d in range(4)])
-        X = _chirp_sums(b, dw * h, m)
-        xj = x0 + np.arange(m) * h
-        table = np.real(np.exp(1j * w[0] * xj) * X).T
+        b = np.empty((len(w), 4), dtype=complex)
+        b[:, 0] = base
+        for d in range(1, 4):
+            b[:, d] = b[:, d - 1] * (1j * w)
+        X = _chirp_sums(b, dw * h, m, float(w[0]) * h)
+        table = np.real(X * np.exp(1j * float(w[0]) * x0))
         bound = h**4 / 384.0 * float(np.sum(a * w**4))
         return TabulatedProfile(x0, h, table, shortest_wavelength=float(self.band[0]),
                                 error_bound=bound, label=self.spectrum.name, seed=self.seed)
+
+
+    def covering(self, x0: float, x1: float):
+        """A table (:meth:`tabulate`, default spacing) covering at least ``[x0, x1]``; the last one
+        built is kept and reused by every run whose path it covers (the speeds of a Monte-Carlo
+        study share one table per seed), and rebuilt a quarter wider when a path leaves it."""
+        t = self._tables.get("last")
+        if t is None or x0 < t.x0 or x1 > t.x1:
+            if t is not None:
+                x0, x1 = min(x0, t.x0), max(x1, t.x1)
+            pad = 0.125 * (x1 - x0)
+            t = self._tables["last"] = self.tabulate(x0 - pad, x1 + pad)
+        return t
 
 
 #: Nodes per shortest wavelength of :meth:`RandomProfile.tabulate`.
@@ -180,8 +201,9 @@ _NODE_BLOCK = 256
 
 
 @lru_cache(maxsize=64)
-def _chirp_filter(alpha: float, n: int, m: int):
-    """FFT of the Bluestein chirp for ``n`` inputs and ``m`` outputs (cached per study)."""
+def _chirp_filter(alpha: float, n: int, m: int, shift: float):
+    """Bluestein's chirps for ``n`` inputs and ``m`` outputs (cached: a study has few of them):
+    the input chirp, the FFT of the filter and the output chirp times ``exp(i shift j)``."""
     from scipy import fft
 
     size = fft.next_fast_len(n + m - 1)
@@ -189,18 +211,21 @@ def _chirp_filter(alpha: float, n: int, m: int):
     lag = np.where(idx < m, idx, idx - size).astype(np.float64)  # lags -(n-1)..(m-1)
     chirp = np.exp(-0.5j * alpha * lag * lag)
     chirp[m:size - n + 1] = 0.0
-    return size, fft.fft(chirp)
+    k = np.arange(n, dtype=np.float64)
+    j = np.arange(m, dtype=np.float64)
+    pre = np.exp(0.5j * alpha * k * k)[:, None]
+    post = np.exp(1j * (0.5 * alpha * j * j + shift * j))[:, None]
+    return size, pre, fft.fft(chirp)[:, None], post
 
 
-def _chirp_sums(b, alpha: float, m: int):
-    """``X[d, j] = sum_k b[d, k] exp(i alpha j k)`` for ``j < m`` (Bluestein's algorithm)."""
+def _chirp_sums(b, alpha: float, m: int, shift: float = 0.0):
+    """``X[j, d] = exp(i shift j) sum_k b[k, d] exp(i alpha j k)`` for ``j < m`` (Bluestein's
+    algorithm: a convolution with a chirp, by FFTs of length about ``n + m``)."""
     from scipy import fft
 
-    n = b.shape[1]
-    size, W = _chirp_filter(float(alpha), n, m)
-    k = np.arange(n, dtype=np.float64)
-    u = np.zeros((b.shape[0], size), dtype=complex)
-    u[:, :n] = b * np.exp(0.5j * alpha * k * k)
-    y = fft.ifft(fft.fft(u, axis=1) * W, axis=1)[:, :m]
-    j = np.arange(m, dtype=np.float64)
-    return y * np.exp(0.5j * alpha * j * j)
+    n = b.shape[0]
+    size, pre, W, post = _chirp_filter(float(alpha), n, m, float(shift))
+    u = np.zeros((size, b.shape[1]), dtype=complex)
+    u[:n] = b * pre
+    y = fft.ifft(fft.fft(u, axis=0) * W, axis=0)[:m]
+    return y * post

@@ -53,7 +53,8 @@ def axles_from_csv(path) -> MovingForces:
 def build_bridge(spec: dict) -> Bridge:
     return Bridge(span=spec["span"], E=spec["E"], I=spec["I"], mass=spec["mass"],
                   damping_ratio=spec.get("damping_ratio", 0.0),
-                  damping_constant=spec.get("damping_constant", 0.0))
+                  damping_constant=spec.get("damping_constant", 0.0),
+                  damping_model=spec.get("damping_model", "rayleigh"))
 
 
 def profile_from_csv(path):
@@ -72,7 +73,9 @@ def profile_from_csv(path):
     return SampledProfile(x, r, label=p.name)
 
 
-def build_irregularity(spec: dict, bridge: Bridge, vehicle_length: float, cost: float = 0.0):
+def build_irregularity(spec: dict, bridge: Bridge | None = None, vehicle_length: float | None = None):
+    """The profile of a resolved irregularity spec (random profiles cover the whole path: the
+    solver tabulates them over it)."""
     kind = spec["kind"]
     if kind == "smooth":
         return Smooth()
@@ -81,7 +84,7 @@ def build_irregularity(spec: dict, bridge: Bridge, vehicle_length: float, cost: 
     if kind == "random":
         from .randomtrack import build_random
 
-        return build_random(spec, -vehicle_length - 5.0, bridge.span + 5.0, cost)
+        return build_random(spec)
     if kind == "profile-csv":
         return profile_from_csv(spec["path"])
     raise ValueError(f"irregularity.kind unsupported {kind!r}")
@@ -94,16 +97,18 @@ def build_models(case: dict) -> dict:
     positive("gravity", case["gravity"])
     vehicle = build_vehicle(case["vehicle"])
     bridge = build_bridge(case["bridge"])
-    s = case["solver"]
-    solver = SolverSettings(method=s["method"], dt=s["dt"], modes=s["modes"], theta=s["theta"],
-                            beta=s["beta"], gamma=s["gamma"], tail=s["tail"])
-    vm = vehicle.matrices()
-    length = vm.length
-    cost = 0.0
-    if case["irregularity"]["kind"] == "random":
-        steps = (bridge.span + length) / max(case["speed"], 1e-9) / solver.dt + solver.tail / solver.dt
-        cost = steps * vm.n_axles * case["irregularity"].get("components", 1000)
-    irregularity = build_irregularity(case["irregularity"], bridge, length, cost)
+    solver = build_solver(case)
+    irregularity = build_irregularity(case["irregularity"])
     return dict(vehicle=vehicle, bridge=bridge, speed=case["speed"],
                 acceleration=case["acceleration"], irregularity=irregularity, solver=solver,
-                gravity=case["gravity"])
+                gravity=case["gravity"], approach=case.get("approach"))
+
+
+def build_solver(case: dict) -> SolverSettings:
+    """Solver settings of a resolved case (``tail: None`` is the automatic tail; the deck
+    sections are given with the bridge)."""
+    s = case["solver"]
+    return SolverSettings(method=s["method"], dt=s["dt"], modes=s["modes"], theta=s["theta"],
+                          beta=s["beta"], gamma=s["gamma"],
+                          tail="auto" if s.get("tail") is None else s["tail"],
+                          sections=case["bridge"].get("sections"))

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from ..track import FRA_BAND, GERMAN_BAND, RandomProfile, TrackSpectrum
 
 SPECTRA = ("fra", "german-low", "german-high")
 
 
 def resolve_random(irr: dict, err) -> dict:
-    """Fill the defaults of a random profile: band = the spectrum's range, 1000 components, seed 0."""
+    """Fill the defaults of a random profile: band = the spectrum's range, the components of
+    :class:`~vbi_study.track.RandomProfile` (2000), seed 0."""
     spectrum = irr.get("spectrum")
     if spectrum not in SPECTRA:
         err("irregularity.spectrum", f"expected one of {', '.join(SPECTRA)}, got {spectrum!r}")
@@ -21,16 +24,18 @@ def resolve_random(irr: dict, err) -> dict:
     band = out["band"]
     if not (isinstance(band, list) and len(band) == 2 and all(isinstance(b, (int, float)) for b in band)):
         err("irregularity.band", f"expected [shortest, longest] wavelength in m, got {band!r}")
-    out.setdefault("components", 1000)
+    out.setdefault("components", RandomProfile.__dataclass_fields__["components"].default)
     out.setdefault("seed", 0)
     return out
 
 
-def build_random(spec: dict, x0: float, x1: float, cost: float):
-    """The profile; sampled on a fine grid (step = shortest wavelength / 40) when the exact sum
-    over ``cost`` = steps x axles x components evaluations would be slow."""
-    profile = RandomProfile(TrackSpectrum(spec["spectrum"], spec.get("class")), tuple(spec["band"]),
-                            int(spec["components"]), int(spec["seed"]))
-    if cost > 5e7:
-        return profile.sampled(x0, x1, profile.band[0] / 40.0)
-    return profile
+def build_random(spec: dict) -> RandomProfile:
+    """The profile of a resolved spec.  The same spec gives the same object (cached), so the
+    table the solver builds of it is shared by every run on that profile (all speeds of a seed)."""
+    return _random(spec["spectrum"], spec.get("class"), tuple(float(b) for b in spec["band"]),
+                   int(spec["components"]), int(spec["seed"]))
+
+
+@lru_cache(maxsize=64)
+def _random(spectrum, track_class, band, components, seed):
+    return RandomProfile(TrackSpectrum(spectrum, track_class), band, components, seed)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..response import ALL_METRICS, METRICS
+from ..response import ALL_METRICS, METRICS, run_flags
 from .store import Store, provenance
 
 
@@ -60,6 +60,7 @@ def run_one(run_id: str, case: dict, histories: bool):
             resp = _simulate_case(case)
             peaks = resp.peaks()
         row.update(peaks)
+        row.update(run_flags(peaks))
         row["status"] = "ok"
         row["error"] = ""
         row["warnings"] = "; ".join(dict.fromkeys(str(w.message) for w in caught))
@@ -73,6 +74,7 @@ def run_one(run_id: str, case: dict, histories: bool):
             hist = pa.table(cols)
     except Exception as exc:  # recorded, the study goes on
         row.update({m: math.nan for m in ALL_METRICS})
+        row.update(contact_loss=False)
         row["status"] = "failed"
         row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
         row["warnings"] = ""
@@ -82,7 +84,7 @@ def run_one(run_id: str, case: dict, histories: bool):
 
 
 def _failed(run_id, exc):
-    row = {"run_id": run_id, **{m: math.nan for m in ALL_METRICS}, "status": "failed",
+    row = {"run_id": run_id, **{m: math.nan for m in ALL_METRICS}, "contact_loss": False, "status": "failed",
            "error": f"{type(exc).__name__}: {exc}".splitlines()[0], "warnings": "", "n_steps": 0,
            "elapsed_s": 0.0}
     return row, None
@@ -96,9 +98,11 @@ def _batch_key(case):
 
 
 def run_peaks_batch(items):
-    """Peaks of many smooth / cosine-dip runs through :func:`vbi_study.batch.crossing_peaks`."""
+    """Peaks of many smooth, cosine-dip or random-track runs through
+    :func:`vbi_study.batch.crossing_peaks`."""
     from ..batch import crossing_peaks
-    from ..simulation import ResolutionWarning, _check_resolution, time_grid
+    from ..simulation import (ModelValidityWarning, ResolutionWarning, _check_resolution,
+                              default_approach, time_grid, warn_contact_loss)
     from .build import build_bridge, build_irregularity, build_models
 
     out = []
@@ -120,47 +124,65 @@ def run_peaks_batch(items):
             try:
                 key = json.dumps(case["bridge"], sort_keys=True)
                 bridge = bridges.get(key) or bridges.setdefault(key, build_bridge(case["bridge"]))
-                irr = build_irregularity(case["irregularity"], bridge, length)
+                irr = build_irregularity(case["irregularity"])
                 speed, acc, dt = float(case["speed"]), float(case["acceleration"]), float(case["solver"]["dt"])
                 if not (speed > 0 and math.isfinite(speed)):
                     raise ValueError(f"speed must be positive, got {speed!r}")
                 if not (dt > 0 and math.isfinite(dt)):
                     raise ValueError(f"solver.dt must be positive, got {dt!r}")
                 s = solver if dt == solver.dt else type(solver)(**{**solver.__dict__, "dt": dt})
-                _, nsteps = time_grid(length, bridge, speed, acc, s)
-                if acc < 0 and speed + acc * nsteps * dt < 0:
+                approach = case.get("approach")
+                if approach is None:
+                    approach = default_approach(vehicle, speed, gravity)
+                timing = time_grid(length, bridge, speed, acc, s, approach)
+                if acc < 0 and speed + acc * (timing.nsteps - timing.k_entry) * dt < 0:
                     raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
                                      "shorten solver.tail")
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always", ResolutionWarning)
                     _check_resolution(bridge, s, speed, irr)
-                runs.append((bridge, speed, acc, irr, dt))
-                ok.append((rid, "; ".join(str(w.message) for w in caught), nsteps))
+                runs.append((bridge, speed, acc, irr, dt, approach))
+                ok.append((rid, [str(w.message) for w in caught]))
             except Exception as exc:
                 out.append(_failed(rid, exc))
         if not runs:
             continue
-        peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True)
+        try:
+            peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True)
+        except Exception as exc:  # recorded, the other groups go on
+            out.extend(_failed(rid, exc) for rid, _ in ok)
+            continue
         each = (time.perf_counter() - t0) / len(runs)
-        for (rid, warn, nsteps), p in zip(ok, peaks):
-            row = {"run_id": rid, **dict(zip(ALL_METRICS, map(float, p))), "status": "ok", "error": "",
-                   "warnings": warn, "n_steps": int(nsteps), "elapsed_s": each}
+        steps = [time_grid(length, r[0], r[1], r[2], solver if r[4] == solver.dt else
+                           type(solver)(**{**solver.__dict__, "dt": r[4]}), r[5]) for r in runs]
+        for (rid, warn), p, timing in zip(ok, peaks, steps):
+            values = dict(zip(ALL_METRICS, map(float, p)))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", ModelValidityWarning)
+                warn_contact_loss(values["contact_force_min"])
+            warn = "; ".join(dict.fromkeys(warn + [str(w.message) for w in caught]))
+            row = {"run_id": rid, **values, **run_flags(values), "status": "ok", "error": "",
+                   "warnings": warn, "n_steps": int(timing.nsteps), "elapsed_s": each}
             out.append((row, None))
     return out
+
+
+#: surfaces whose peak-only runs take the batch kernel (:func:`vbi_study.batch.supports`)
+FAST_KINDS = ("smooth", "cosine-dip", "random")
 
 
 def run_batch(items, histories: bool):
     """Worker entry point: a list of (run_id, case, grid columns) -> list of (row, histories).
 
-    Runs without histories on a smooth or cosine-dip surface take the batch kernel; the rest
-    (histories, sampled or random profiles) run one by one through ``simulate``.  Each row
+    Runs without histories on a smooth, cosine-dip or random surface take the batch kernel; the
+    rest (histories, sampled profiles) run one by one through ``simulate``.  Each row
     carries the flattened case and the grid columns."""
     fast, slow = [], []
     meta = {}
     for rid, case, gcols in items:
         meta[rid] = {**flatten(case), **gcols}
         kind = case["irregularity"]["kind"]
-        (fast if not histories and kind in ("smooth", "cosine-dip") else slow).append((rid, case))
+        (fast if not histories and kind in FAST_KINDS else slow).append((rid, case))
     out = run_peaks_batch(fast) if fast else []
     out.extend(run_one(rid, case, histories) for rid, case in slow)
     for row, _ in out:

@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from .. import presets
+from ..bridge import DAMPING_MODELS
 
 NUMBER = "number"
 INTEGER = "integer"
@@ -31,6 +32,8 @@ BOOL = "bool"
 LIST = "list"
 
 FREIGHT_KEYS = ("mc", "Jc", "kv", "cv", "mt", "Jt", "mw", "L1", "L2", "Lt")
+#: What a car carries; passenger-comfort grades are given for passenger cars only.
+SERVICES = ("freight", "passenger")
 VEHICLE_KINDS = ("freight-car", "moving-force", "train", "hslm-a", "csv")
 IRREGULARITY_KINDS = ("smooth", "cosine-dip", "random", "profile-csv")
 
@@ -40,17 +43,19 @@ SCHEMA = {
     "description": STRING,
     "vehicle": {"preset": STRING, "kind": STRING, **{k: NUMBER for k in FREIGHT_KEYS},
                 "axles": LIST, "cars": LIST, "spacing": "number-or-list", "train": STRING,
-                "path": STRING, "count": INTEGER},
+                "path": STRING, "count": INTEGER, "service": STRING},
     "bridge": {"preset": STRING, "span": NUMBER, "E": NUMBER, "I": NUMBER, "mass": NUMBER,
                "damping_ratio": NUMBER, "damping_constant": NUMBER, "damping": STRING,
-               "type": STRING, "track": STRING, "additional_damping": BOOL},
+               "type": STRING, "track": STRING, "additional_damping": BOOL,
+               "damping_model": STRING, "sections": INTEGER},
     "speed": NUMBER,
+    "approach": "number-or-auto",
     "acceleration": NUMBER,
     "irregularity": {"kind": STRING, "depth": NUMBER, "length": NUMBER, "position": NUMBER,
                      "spectrum": STRING, "class": INTEGER, "band": LIST, "components": INTEGER,
                      "seed": INTEGER, "path": STRING},
     "solver": {"method": STRING, "theta": NUMBER, "beta": NUMBER, "gamma": NUMBER, "dt": NUMBER,
-               "modes": INTEGER, "tail": NUMBER},
+               "modes": INTEGER, "tail": "number-or-auto"},
     "gravity": NUMBER,
     "histories": BOOL,
     "seeds": INTEGER,
@@ -149,6 +154,10 @@ def _check_type(kind, value, err, field):
         err(field, f"expected true or false, got {value!r}")
     if kind == LIST and not isinstance(value, list):
         err(field, f"expected a list, got {value!r}")
+    if kind == "number-or-auto" and not (value == "auto" or value is None or _is_number(value)):
+        err(field, f"expected a number or 'auto', got {value!r}")
+    if kind == "number-or-auto" and _is_number(value) and not math.isfinite(value):
+        err(field, f"must be finite, got {value!r}")
     if kind == "number-or-list" and not (_is_number(value) or (isinstance(value, list) and all(map(_is_number, value)))):
         err(field, f"expected a number or a list of numbers, got {value!r}")
 
@@ -295,7 +304,7 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         err(f"{field}.kind", f"unknown vehicle kind {kind!r}{hint}")
     spec["kind"] = kind
-    allowed = {"freight-car": set(FREIGHT_KEYS) | {"kind", "count"},
+    allowed = {"freight-car": set(FREIGHT_KEYS) | {"kind", "count", "service"},
                "moving-force": {"kind", "axles", "count"},
                "train": {"kind", "cars", "spacing", "count"},
                "hslm-a": {"kind", "train"},
@@ -336,6 +345,8 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
         spec["cars"] = out
         if "spacing" not in spec:
             err(f"{field}.spacing", "missing (gap from one vehicle's last axle to the next one's first) [m]")
+    if kind == "freight-car" and spec.get("service", "freight") not in SERVICES:
+        err(f"{field}.service", f"expected one of {', '.join(SERVICES)}, got {spec['service']!r}")
     elif kind == "hslm-a":
         if not isinstance(spec.get("train"), str):
             err(f"{field}.train", "expected the train name A1..A10")
@@ -386,6 +397,16 @@ def resolve_bridge(spec: dict, err) -> dict:
     spec.setdefault("track", "ballasted")
     spec.setdefault("damping_ratio", 0.0)
     spec.setdefault("damping_constant", 0.0)
+    # a design-code damping ratio is a modal one; the paper's Rayleigh fit stays the default otherwise
+    spec.setdefault("damping_model", "modal" if "damping" in spec else "rayleigh")
+    if spec["damping_model"] not in DAMPING_MODELS:
+        close = difflib.get_close_matches(str(spec["damping_model"]), DAMPING_MODELS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err("bridge.damping_model", f"expected one of {', '.join(DAMPING_MODELS)}, got "
+                                    f"{spec['damping_model']!r}{hint}")
+    sections = spec.setdefault("sections", None)
+    if sections is not None and (sections < 1 or int(sections) % 2 == 0):
+        err("bridge.sections", f"must be an odd number >= 1 (the midspan is one of them), got {sections!r}")
     return spec
 
 
@@ -416,8 +437,10 @@ def resolve_irregularity(raw_irr, span, err) -> dict:
 
 def resolve_solver(raw_solver, err) -> dict:
     solver = {"method": "wilson-theta", "dt": 0.005, "modes": 1, "theta": 1.4, "beta": 0.25,
-              "gamma": 0.5, "tail": 0.0}
+              "gamma": 0.5, "tail": None}
     solver.update(raw_solver or {})
+    if solver["tail"] == "auto":  # None: TAIL_PERIODS periods of the first bridge mode
+        solver["tail"] = None
     if solver["method"] not in ("wilson-theta", "newmark"):
         close = difflib.get_close_matches(str(solver["method"]), ["wilson-theta", "newmark"], n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
@@ -447,7 +470,9 @@ def resolve_case(raw: dict, err) -> dict:
     case = {"vehicle": resolve_section("vehicle", raw, err),
             "bridge": resolve_section("bridge", raw, err),
             "speed": raw["speed"], "acceleration": raw.get("acceleration", 0.0),
-            "gravity": raw.get("gravity", 9.81)}
+            "gravity": raw.get("gravity", 9.81),
+            # None: the default approach (vbi_study.simulation.default_approach)
+            "approach": None if raw.get("approach", "auto") == "auto" else raw["approach"]}
     case["irregularity"] = resolve_section("irregularity", raw, err, case["bridge"]["span"])
     case["solver"] = resolve_section("solver", raw, err)
     return case
