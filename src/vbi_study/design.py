@@ -63,6 +63,40 @@ def deck_acceleration_check(a_max: float, track: str = "ballasted") -> dict:
             "margin_pct": 100.0 * (limit - a_max) / limit, "pass": bool(a_max <= limit)}
 
 
+def frequency_band(span: float) -> tuple[float, float]:
+    """Lower and upper limits [Hz] of the first natural frequency n0 of a simply supported span
+    [m] (EN 1991-2, 6.4.4, Figure 6.10, as quoted; check against the standard):
+    upper ``94.76 L^-0.748``; lower ``80 / L`` for 4 m <= L <= 20 m and ``23.58 L^-0.592`` for
+    20 m < L <= 100 m.  Outside 4-100 m the figure gives no band (NaN)."""
+    L = float(span)
+    if not 4.0 <= L <= 100.0:
+        return math.nan, math.nan
+    lower = 80.0 / L if L <= 20.0 else 23.58 * L**-0.592
+    return lower, 94.76 * L**-0.748
+
+
+#: Statistics across the seeds of a Monte-Carlo study (``check --stat``, ``plot --envelope --stat``).
+STATISTICS = ("max", "mean", "p50", "p90", "p95", "p99")
+DEFAULT_STATISTIC = "max"
+
+
+def statistic(values, name: str) -> float:
+    """``max``, ``mean`` or the percentile ``pNN`` of ``values`` (NaN ignored)."""
+    import numpy as np
+
+    x = np.asarray(values, dtype=float)
+    x = x[~np.isnan(x)]
+    if x.size == 0:
+        return math.nan
+    if name == "max":
+        return float(x.max())
+    if name == "mean":
+        return float(x.mean())
+    if name.startswith("p") and name[1:].replace(".", "", 1).isdigit():
+        return float(np.percentile(x, float(name[1:])))
+    raise ValueError(f"--stat must be one of {', '.join(STATISTICS)} (or pNN), got {name!r}")
+
+
 def dynamic_factors(L_phi: float) -> tuple[float, float]:
     """Phi2 (carefully maintained track) and Phi3 (standard maintenance), clipped to their ranges."""
     root = math.sqrt(L_phi)

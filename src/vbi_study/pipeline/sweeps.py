@@ -106,37 +106,97 @@ def first_frequency(bridge: dict) -> float:
     return (math.pi / L) ** 2 * math.sqrt(EI / m) / (2 * math.pi)
 
 
-def design_check(df: pd.DataFrame, manifest: dict, base_case: dict) -> pd.DataFrame:
-    """One row per sweep curve: the envelope over speed against the limits."""
+def across_seeds(g: pd.DataFrame, stat: str, metrics) -> pd.DataFrame:
+    """One row per speed: each metric's statistic ``stat`` over the seeds at that speed (the rows
+    themselves when there is one run per speed)."""
+    metrics = [m for m in metrics if m in g and m != "deck_acc_at"]
+    if not g["speed"].duplicated().any():
+        return g.sort_values("speed")
+    by = g.groupby("speed", sort=True)
+    agg = by[metrics].agg(lambda x: design.statistic(x, stat))
+    first = by.head(1).set_index("speed")
+    out = first.drop(columns=[c for c in metrics if c in first]).join(agg).reset_index()
+    if "deck_acc_at" in g:  # the section of the seed with the largest deck acceleration
+        out["deck_acc_at"] = g.loc[by["deck_acc_max"].idxmax(), "deck_acc_at"].to_numpy()
+    if "contact_loss" in g:
+        out["contact_loss"] = by["contact_loss"].any().to_numpy()
+    return out
+
+
+CHECK_METRICS = ("deck_acc_max", "deck_acc_at", "bridge_mid_acc_max", "car_acc_max_all", "daf_disp",
+                 "unloading_ratio_max")
+
+
+def is_passenger(vehicle) -> bool:
+    """Whether every car of a vehicle spec is a passenger car (comfort grades apply)."""
+    if not vehicle:
+        return False
+    cars = vehicle.get("cars") if vehicle.get("kind") == "train" else [vehicle]
+    cars = [c for c in cars or [] if c.get("kind") == "freight-car"]
+    return bool(cars) and all(c.get("service") == "passenger" for c in cars)
+
+
+def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
+                 stat: str = design.DEFAULT_STATISTIC) -> pd.DataFrame:
+    """One row per sweep curve: the envelope over speed against the limits.
+
+    The deck acceleration is ``deck_acc_max``: every deck section, during the passage and the
+    free-vibration tail.  Monte-Carlo studies (several seeds per speed) first take ``stat``
+    across the seeds at each speed, then the envelope over speed; the ``statistic`` column says
+    which.  ``result`` is FAIL where the deck acceleration exceeds its limit or a wheel lost
+    contact (the permanent-contact model no longer holds)."""
     ok = df[df["status"] == "ok"]
     cols = group_columns(manifest.get("grid_keys", []))
+    seeds = "irregularity_seed" in ok and ok["irregularity_seed"].nunique() > 1
     rows = []
-    for key, g in _groups(ok, cols):
+    for key, raw in _groups(ok, cols):
+        g = across_seeds(raw, stat, CHECK_METRICS) if seeds else raw
         rec = dict(zip(cols, key))
-        first = g.iloc[0]
+        first = raw.iloc[0]
+        if seeds:
+            rec["statistic"] = f"{stat} of {raw['irregularity_seed'].nunique()} seeds"
         track = first.get("bridge_track", "ballasted") or "ballasted"
-        acc_i = g["bridge_mid_acc_max"].idxmax()
-        chk = design.deck_acceleration_check(float(g.loc[acc_i, "bridge_mid_acc_max"]), track)
-        rec.update({"track": track, "deck_acc_max": chk["value"], "at_speed": float(g.loc[acc_i, "speed"]),
-                    "deck_acc_limit": chk["limit"], "deck_acc_margin": chk["margin"],
+        deck = "deck_acc_max" if "deck_acc_max" in g and g["deck_acc_max"].notna().any() else "bridge_mid_acc_max"
+        acc_i = g[deck].idxmax()
+        chk = design.deck_acceleration_check(float(g.loc[acc_i, deck]), track)
+        lost = bool(raw["contact_loss"].any()) if "contact_loss" in raw else False
+        rec.update({"track": track, "deck_acc_max": chk["value"], "at_speed": float(g.loc[acc_i, "speed"])})
+        if deck == "deck_acc_max":
+            rec["at_x"] = float(g.loc[acc_i, "deck_acc_at"])
+            rec["bridge_mid_acc_max"] = float(g["bridge_mid_acc_max"].max())
+        rec.update({"deck_acc_limit": chk["limit"], "deck_acc_margin": chk["margin"],
                     "deck_acc_pass": "pass" if chk["pass"] else "FAIL"})
         car = g["car_acc_max_all"] if "car_acc_max_all" in g else pd.Series(dtype=float)
+        vehicle = _vehicle_from_row(first, base_case)
         if car.notna().any():
             b = float(car.max())
-            rec.update({"car_acc_max": b, "comfort": design.comfort_level(b)})
+            rec["car_acc_max"] = b
+            if is_passenger(vehicle):
+                rec["comfort"] = design.comfort_level(b)
+        if "unloading_ratio_max" in g and g["unloading_ratio_max"].notna().any():
+            rec["unloading_ratio_max"] = float(g["unloading_ratio_max"].max())
+            rec["contact_loss"] = "yes" if lost else "no"
         rec["daf_disp_max"] = float(g["daf_disp"].max()) if "daf_disp" in g else math.nan
         bridge = {k[len("bridge_"):]: first[k] for k in first.index if k.startswith("bridge_")
                   and k[len("bridge_"):] in ("span", "E", "I", "mass")}
-        vehicle = _vehicle_from_row(first, base_case)
         d = regular_spacing(vehicle) if vehicle else None
-        if d and len(bridge) == 4:
+        if len(bridge) == 4:
             n0 = first_frequency(bridge)
-            vmax = float(g["speed"].max())
-            res = [v for _, v in design.resonance_speeds(n0, d, vmax) if v >= float(g["speed"].min())]
             rec["n0_hz"] = n0
-            rec["resonance_speeds"] = ", ".join(f"{v:.1f}" for v in res) or "—"
+            lo, hi = design.frequency_band(bridge["span"])
+            rec["n0_in_band"] = "—" if math.isnan(lo) else ("yes" if lo <= n0 <= hi else "no")
+            if d:
+                vmax = float(g["speed"].max())
+                res = [v for _, v in design.resonance_speeds(n0, d, vmax) if v >= float(g["speed"].min())]
+                rec["resonance_speeds"] = ", ".join(f"{v:.1f}" for v in res) or "—"
+        rec["result"] = "FAIL" if (not chk["pass"] or lost) else "pass"
         rows.append(rec)
     return pd.DataFrame(rows)
+
+
+def check_failed(table: pd.DataFrame) -> bool:
+    """Whether any row of a :func:`design_check` table fails."""
+    return bool(len(table)) and "result" in table and bool((table["result"] == "FAIL").any())
 
 
 def _vehicle_from_row(row, base_case):
