@@ -13,7 +13,12 @@ from .response import METRICS, Response
 from .simulation import ResolutionWarning, SolverSettings, simulate
 from .vehicles import FreightCar, MovingForces, Train
 
-__version__ = "0.1.0"
+try:  # the version is written once, in pyproject.toml
+    from importlib.metadata import PackageNotFoundError, version as _version
+
+    __version__ = _version("vbi-study")
+except PackageNotFoundError:  # pragma: no cover - running from an uninstalled checkout
+    __version__ = "0+unknown"
 
 __all__ = [
     "Bridge", "CosineDip", "SampledProfile", "Smooth", "FreightCar", "MovingForces", "Train",

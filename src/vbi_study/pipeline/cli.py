@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -15,6 +16,26 @@ def _fail(message: str, code: int = 2):
     sys.exit(code)
 
 
+def _verbosity() -> int:
+    """-1 quiet, 0 normal, >= 1 verbose (from the group's -q / -v)."""
+    ctx = click.get_current_context(silent=True)
+    while ctx is not None and ctx.parent is not None:
+        ctx = ctx.parent
+    return (ctx.obj or {}).get("verbosity", 0) if ctx is not None else 0
+
+
+def _info(message: str):
+    """A status line on stderr, unless -q."""
+    if _verbosity() >= 0:
+        click.echo(message, err=True)
+
+
+def _debug(message: str):
+    """A detail line on stderr, only with -v."""
+    if _verbosity() >= 1:
+        click.echo(message, err=True)
+
+
 def _load(path):
     from .study import StudyError, load_study
 
@@ -24,41 +45,124 @@ def _load(path):
         _fail(str(exc))
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="vbi-study")
-def main():
-    """Railway vehicle-bridge interaction studies (Lou & Zeng 2007 and beyond)."""
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "show_default": True,
+                                "max_content_width": 100})
+@click.version_option(__version__, "--version", "-V", prog_name="vbi-study",
+                      message="%(prog)s %(version)s", help="Print the package version and exit.")
+@click.option("--verbose", "-v", count=True, help="More detail: every distinct warning message of a run.")
+@click.option("--quiet", "-q", is_flag=True, help="Only errors and the requested output.")
+@click.pass_context
+def main(ctx, verbose, quiet):
+    """Railway vehicle-bridge interaction studies (Lou & Zeng 2007 and beyond).
+
+    Columns can be named as in the summary (bridge_damping_ratio) or by their dotted study key
+    (bridge.damping_ratio) wherever a command takes one."""
+    ctx.ensure_object(dict)
+    ctx.obj["verbosity"] = -1 if quiet else verbose
 
 
-@main.command()
+def physics_defaults(study) -> list[str]:
+    """Defaults that change the physics and that the study leaves to the code: bridge damping,
+    the number of modes and the time step (printed once per run)."""
+    raw, gridded = study.raw, set(study.grid_keys())
+    bridge, solver = raw.get("bridge") or {}, raw.get("solver") or {}
+    out = []
+    damped = ({"damping_ratio", "damping", "damping_constant"} & set(bridge)
+              or any(k.startswith("bridge.damping") or k == "bridge" for k in gridded))
+    if not damped and "preset" not in bridge:
+        out.append("bridge.damping_ratio = 0 (undamped)")
+    elif not damped:
+        out.append(f"bridge.damping_ratio = {study.base['bridge']['damping_ratio']:g} (from preset "
+                   f"{bridge['preset']})")
+    for key, text in (("modes", f"solver.modes = {study.base['solver']['modes']}"),
+                      ("dt", f"solver.dt = {study.base['solver']['dt']:g} s")):
+        if key not in solver and f"solver.{key}" not in gridded and "solver" not in gridded:
+            out.append(text)
+    return out
+
+
+_WARNING_SPLIT = re.compile(r"; (?=[A-Za-z_]\w*Warning: )")
+
+
+def split_warnings(text) -> list[str]:
+    """The messages of a ``warnings`` cell (``"ResolutionWarning: ...; UserWarning: ..."``)."""
+    return [m.strip() for m in _WARNING_SPLIT.split(str(text or "")) if m.strip()]
+
+
+def warning_counts(df) -> dict:
+    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column, where the kind
+    is the warning class stored before each message (``ResolutionWarning: ...``)."""
+    out: dict = {}
+    if df.empty or "warnings" not in df:
+        return out
+    for text in df["warnings"].fillna(""):
+        seen = set()
+        for msg in split_warnings(text):
+            head = msg.split(":", 1)[0]
+            kind = head if ":" in msg and head.endswith("Warning") and " " not in head else "Warning"
+            if kind in seen:
+                continue
+            seen.add(kind)
+            n, first = out.get(kind, (0, msg))
+            out[kind] = (n + 1, first)
+    return out
+
+
+def _warnings_text(df):
+    """(``"; 246 with ResolutionWarning"``, [first message of each kind]) for the summary line;
+    with -v every distinct message."""
+    counts = warning_counts(df)
+    inline = "".join(f"; {n} with {kind}" for kind, (n, _) in counts.items())
+    lines = [f"  first {first}" for _, (_, first) in counts.items()]
+    if _verbosity() >= 1 and counts:
+        msgs = dict.fromkeys(m for t in df["warnings"].fillna("") for m in split_warnings(t))
+        lines = [f"  {m}" for m in msgs]
+    return inline, lines
+
+
+@main.command(short_help="Run a study and store its results in Parquet.")
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.option("--out", default="results", show_default=True, type=click.Path(file_okay=False),
+@click.option("--out", default="results", type=click.Path(file_okay=False),
               help="Folder that receives <out>/<name>/.")
-@click.option("--jobs", "-j", default=-1, show_default=True, help="Worker processes (-1: all cores).")
-@click.option("--backend", type=click.Choice(["loky", "dask"]), default="loky", show_default=True)
-@click.option("--scheduler", default=None, help="Dask scheduler address (with --backend dask).")
+@click.option("--jobs", "-j", default=-1, help="Worker processes (-1: all cores).")
+@click.option("--backend", type=click.Choice(["loky", "dask"]), default="loky",
+              help="loky: local processes; dask: a Dask cluster (pip install '.[dask]').")
+@click.option("--scheduler", default=None, help="Dask scheduler address (with --backend dask; "
+              "default: an in-process cluster).")
 @click.option("--force", is_flag=True, help="Rerun runs already stored.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.option("--batch-size", type=int, default=None, help="Runs per task (default: automatic).")
 def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
-    """Run STUDY.yaml and store its results in Parquet."""
+    """Run STUDY.yaml and store its results in Parquet (resumable: stored runs are skipped).
+
+    Prints one summary line: runs ok / failed / already stored, then each warning kind with the
+    number of runs that raised it and its first message."""
     from .runner import run_study
 
     s = _load(study)
+    defaults = physics_defaults(s)
+    if defaults:
+        _info(f"{s.name}: defaults used: {'; '.join(defaults)} (set them in the study to choose)")
     try:
         res = run_study(s, out=out, jobs=jobs, backend=backend, scheduler=scheduler, force=force,
-                        progress=not quiet, batch_size=batch_size)
+                        progress=not quiet and _verbosity() >= 0, batch_size=batch_size)
     except ValueError as exc:
         _fail(str(exc))
     dest = Path(out) / s.name
+    from .store import Store
+
+    stored = Store(dest).read_summary(columns=["run_id", "status", "warnings"])
+    inline, firsts = _warnings_text(stored[stored["status"] == "ok"] if not stored.empty else stored)
     click.echo(f"{s.name}: {res.ok} ok, {res.failed} failed, {res.skipped} already stored "
-               f"({res.total} runs) in {res.wall_s:.2f} s -> {dest}", err=True)
+               f"({res.total} runs{inline}) in {res.wall_s:.2f} s -> {dest}", err=True)
+    for line in firsts:
+        click.echo(line, err=True)
     for e in res.errors:
         click.echo(f"  failed {e}", err=True)
     if res.interrupted:
         click.echo("interrupted: finished runs are stored; run again to resume", err=True)
         sys.exit(130)
-    if s.reference and res.ok:
+    if s.reference and res.ok and _verbosity() >= 0:
         from .tables import build_table, load_summary, read_reference, render
 
         ref = read_reference(s.reference["table"])
@@ -70,14 +174,35 @@ def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
     sys.exit(1 if res.failed else 0)
 
 
-@main.command()
+def refinement_plan(study):
+    """``(upper bound on refinement runs, text)`` for a study with ``refine:``, else (0, "")."""
+    if not study.refine:
+        return 0, ""
+    from .sweeps import DEFAULT_REFINE
+
+    spec = dict(DEFAULT_REFINE, **study.refine)
+    per_peak = 2 * int(round(float(spec["width"]) / float(spec["step"]))) + 1
+    curves = 1
+    for keys, values in study.axes:
+        if "speed" not in keys:
+            curves *= len(values)
+    bound = curves * int(spec["peaks"]) * per_peak
+    return bound, (f"+ up to {bound} refinement runs after the sweep ({curves} curves x {spec['peaks']} "
+                   f"peaks of {spec['metric']} x {per_peak} speeds at {spec['step']:g} m/s within "
+                   f"+-{spec['width']:g} m/s; speeds already run or outside the range are left out)")
+
+
+@main.command(short_help="List the runs of a study without running them.")
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.option("--limit", default=50, show_default=True, help="Rows to show (0: all).")
+@click.option("--limit", default=50, help="Rows to show (0: all).")
 def expand(study, limit):
-    """List the runs of STUDY.yaml without running them."""
+    """List the runs of STUDY.yaml without running them, and the refinement runs it plans."""
     s = _load(study)
     keys = s.grid_keys()
-    click.echo(f"{s.n_runs} runs")
+    _, plan = refinement_plan(s)
+    click.echo(f"{s.n_runs} runs" + (f" {plan}" if plan else ""))
+    for d in physics_defaults(s):
+        click.echo(f"default: {d}")
     head = ["run_id"] + [k for k in keys]
     rows = []
     for i, (rid, gv, _) in enumerate(s.cases()):
@@ -93,74 +218,123 @@ def expand(study, limit):
 
 
 def _where(pairs):
+    """``--where KEY=VALUE`` pairs as a dict (KEY: a column or a dotted study key)."""
     out = {}
     for p in pairs:
         if "=" not in p:
             _fail(f"--where expects KEY=VALUE, got {p!r}")
         k, v = p.split("=", 1)
-        out[k] = v
+        out[k.strip()] = v.strip()
     return out
 
 
-@main.command()
+def _metric_list(text, what="--metrics"):
+    """Comma-separated metric names, each checked with a "did you mean" hint."""
+    from ..metrics import METRIC_INFO
+    import difflib
+
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    if not names:
+        _fail(f"{what}: no metric given")
+    for m in names:
+        if m not in METRIC_INFO:
+            close = difflib.get_close_matches(m, list(METRIC_INFO), n=1, cutoff=0.6)
+            hint = f" (did you mean '{close[0]}'?)" if close else f"; choose from {', '.join(METRIC_INFO)}"
+            _fail(f"{what}: unknown metric {m!r}{hint}")
+    return names
+
+
+@main.command(short_help="Print a paper-style table of stored results.")
 @click.argument("result", type=click.Path(file_okay=False))
-@click.option("--by", required=True, help="Column whose values become the table's columns.")
-@click.option("--format", "fmt", type=click.Choice(["text", "markdown", "csv", "latex"]), default="text")
-@click.option("--reference", default=None, help="Reference table (paper-table1, paper-table2 or a CSV).")
+@click.option("--by", required=True, help="Column (or dotted study key) whose values become the table's columns.")
+@click.option("--format", "fmt", type=click.Choice(["text", "markdown", "csv", "latex"]), default="text",
+              help="Output format.")
+@click.option("--reference", default=None, help="Reference table (paper-table1, paper-table2 or a CSV; "
+              "default: the study's reference).")
 @click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
 @click.option("--metrics", default=None, help="Comma-separated metrics (default: the paper's seven).")
-@click.option("--percentiles", default="5,50,95", show_default=True,
-              help="Percentiles across seeds for Monte-Carlo studies.")
+@click.option("--percentiles", default="5,50,95", help="Percentiles across seeds for Monte-Carlo studies.")
 def table(result, by, fmt, reference, where, metrics, percentiles):
-    """Print a paper-style table of a stored study RESULT (results/<name>)."""
+    """Print a paper-style table of a stored study RESULT (results/<name>): metrics with units as
+    rows, the values of --by as columns."""
+    from ..response import METRICS
+    from .columns import resolve
     from .store import Store
     from .tables import build_table, load_summary, read_reference, render
 
+    mlist = tuple(_metric_list(metrics)) if metrics else METRICS
     try:
         df = load_summary(result, _where(where))
+        by = resolve(by, df.columns, "--by")
         if reference is None:
             ref_spec = (Store(Path(result)).read_manifest().get("reference") or {})
             reference = ref_spec.get("table")
         ref = read_reference(reference) if reference else None
-        from ..response import ALL_METRICS, METRICS
-
-        mlist = tuple(metrics.split(",")) if metrics else METRICS
-        unknown = [m for m in mlist if m not in ALL_METRICS]
-        if unknown:
-            _fail(f"--metrics: unknown metric {unknown[0]!r}; choose from {', '.join(ALL_METRICS)}")
         pct = tuple(float(p) for p in percentiles.split(",") if p.strip())
         click.echo(render(build_table(df, by, mlist, reference=ref, percentiles=pct), fmt, by), nl=False)
     except ValueError as exc:
         _fail(str(exc))
 
 
-@main.command()
+@main.command(short_help="Draw histories, metric curves or envelopes (PNG).")
 @click.argument("result", type=click.Path(file_okay=False))
-@click.option("--run", "run_id", default=None, help="run_id whose histories to draw (default: first).")
+@click.option("--run", "run_id", default=None, help="run_id whose histories to draw (default: the first).")
 @click.option("--channels", default="bridge_mid_disp,bridge_mid_acc,car_disp,car_acc",
-              show_default=True, help="Comma-separated history channels.")
-@click.option("--x", "x", default=None, help="Draw metric-vs-parameter curves against this column.")
-@click.option("--y", "y", default=None, help="Comma-separated metrics for --x curves.")
-@click.option("--hue", default=None, help="Column giving one curve per value (with --x).")
+              help="Comma-separated history channels.")
+@click.option("--x", "x", default=None, help="Draw metric curves against this column (e.g. speed).")
+@click.option("--y", "y", default=None, help="Comma-separated metrics [default: bridge_mid_disp_max with "
+              "--x; the envelope metrics with --envelope].")
+@click.option("--where", multiple=True, help="KEY=VALUE filter on the runs (repeatable).")
+@click.option("--hue", default=None, help="Column giving each of its values a colour (with --x).")
+@click.option("--style", default=None, help="Column giving each of its values a line style (with --x).")
+@click.option("--col", "col", default=None, help="Column giving each of its values a column of panels.")
+@click.option("--row", "row", default=None, help="Column giving each of its values a row of panels.")
 @click.option("--envelope", is_flag=True, help="Metric envelopes against speed with limits and resonances.")
-@click.option("--output", "-o", default=None, type=click.Path(dir_okay=False), help="PNG file.")
-def plot(result, run_id, channels, x, y, hue, envelope, output):
-    """Draw time histories (paper Figs. 3-6) or metric curves from stored results (PNG)."""
+@click.option("--output", "-o", default=None, type=click.Path(dir_okay=False),
+              help="PNG file [default: inside RESULT].")
+def plot(result, run_id, channels, x, y, where, hue, style, col, row, envelope, output):
+    """Draw time histories (paper Figs 3-6), metric curves or speed envelopes from stored results.
+
+    With --x, every combination of the grid axes not mapped to --hue, --style, --col or --row
+    gets its own line (runs that differ only in the seed are averaged), so no line joins
+    different cases."""
     from . import plots
 
     try:
         if envelope:
-            path = plots.envelopes(result, (y or plots.ENVELOPE_METRICS_TEXT).split(","), output)
+            metrics = _metric_list(y or plots.ENVELOPE_METRICS_TEXT, "--y")
+            if where or hue or style or col or row:
+                _fail("--envelope takes none of --where, --hue, --style, --col, --row")
+            path = plots.envelopes(result, metrics, output)
         elif x:
-            path = plots.metric_curves(result, x, (y or "bridge_mid_disp_max").split(","), hue, output)
+            metrics = _metric_list(y or "bridge_mid_disp_max", "--y")
+            path = plots.metric_curves(result, x, metrics, hue, output, where=_where(where), style=style,
+                                       col=col, row=row)
         else:
-            path = plots.histories(result, run_id, channels.split(","), output)
+            path = plots.histories(result, run_id, [c.strip() for c in channels.split(",")], output)
     except ValueError as exc:
         _fail(str(exc))
     click.echo(str(path))
 
 
-@main.command()
+@main.command(short_help="Write a self-contained HTML report of stored results.")
+@click.argument("result", type=click.Path(file_okay=False))
+@click.option("--output", "-o", default=None, type=click.Path(dir_okay=False),
+              help="HTML file [default: RESULT/report.html].")
+@click.option("--max-rows", default=5000, help="Runs listed in the run table (0: all).")
+def report(result, output, max_rows):
+    """Write one self-contained HTML file (no network): the study, its provenance, the summary
+    tables with units, the design check, the figures and a sortable, filterable run table."""
+    from .report import write_report
+
+    try:
+        path = write_report(result, output, max_rows=max_rows)
+    except ValueError as exc:
+        _fail(str(exc))
+    click.echo(str(path))
+
+
+@main.command(short_help="Design check of a stored speed sweep (EN 1991-2 limits).")
 @click.argument("result", type=click.Path(file_okay=False))
 @click.option("--format", "fmt", type=click.Choice(["markdown", "csv"]), default="markdown")
 @click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
@@ -182,27 +356,28 @@ def check(result, fmt, where):
         _fail(str(exc))
 
 
-@main.command()
-@click.option("--pipeline", "pipeline_file", default="pipeline/paper.yaml", show_default=True,
+@main.command(short_help="Regenerate results/ from the declared pipeline steps.")
+@click.option("--pipeline", "pipeline_file", default="pipeline/paper.yaml",
               type=click.Path(dir_okay=False), help="Declared steps to run.")
-@click.option("--out", default="results", show_default=True, type=click.Path(file_okay=False))
-@click.option("--jobs", "-j", default=-1, show_default=True)
+@click.option("--out", default="results", type=click.Path(file_okay=False),
+              help="Folder that receives the studies, tables, figures and reports.")
+@click.option("--jobs", "-j", default=-1, help="Worker processes for the studies (-1: all cores).")
 def reproduce(pipeline_file, out, jobs):
-    """Regenerate results/ (tables, figures, comparison report) from studies/."""
+    """Regenerate results/ (tables, figures, comparison and HTML reports) from studies/."""
     from .reproduce import reproduce as run_pipeline
 
     try:
         for line in run_pipeline(pipeline_file, out, jobs=jobs):
-            click.echo(line, err=True)
+            _info(line)
     except ValueError as exc:
         _fail(str(exc))
 
 
-@main.command()
+@main.command(short_help="Throughput benchmark: fast path vs the baseline.")
 @click.option("--quick", is_flag=True, help="Smaller workloads (a smoke run).")
-@click.option("--output", "-o", default="results/benchmarks.md", show_default=True)
+@click.option("--output", "-o", default="results/benchmarks.md", help="Markdown file written.")
 def bench(quick, output):
-    """Throughput benchmark: fast path vs the full-assembly baseline."""
+    """Throughput benchmark: the compiled fast path against the full-assembly baseline."""
     from .bench import run_benchmarks
 
     text = run_benchmarks(quick=quick, output=output)

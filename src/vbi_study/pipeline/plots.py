@@ -7,13 +7,20 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.parquet as pq
 
+from .columns import info, label, pretty_unit, resolve
 from .store import Store
 
+#: Pretty names of the history channels (the units come from ``vbi_study.metrics``).
 LABELS = {
-    "bridge_mid_disp": ("Midspan deflection", "m"), "bridge_mid_acc": ("Midspan acceleration", "m/s$^2$"),
-    "bridge_mid_moment": ("Midspan bending moment", "N m"), "car_disp": ("Car-body displacement", "m"),
-    "car_acc": ("Car-body acceleration", "m/s$^2$"), "contact_force_w1": ("Contact force, wheelset 1", "N"),
+    "bridge_mid_disp": "Midspan deflection", "bridge_mid_acc": "Midspan acceleration",
+    "bridge_mid_moment": "Midspan bending moment", "car_disp": "Car-body displacement",
+    "car_acc": "Car-body acceleration", "contact_force_w1": "Contact force, wheelset 1",
 }
+
+
+def axis_label(column: str) -> str:
+    """``name [unit]`` from the one units table (``vbi_study.metrics`` / ``columns``)."""
+    return label(column)
 
 
 def _plt():
@@ -25,10 +32,11 @@ def _plt():
     return plt
 
 
-def _save(fig, output, dpi=110):
+def _save(fig, output, dpi=110, layout=False):
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    if not layout:
+        fig.tight_layout()
     fig.savefig(output, dpi=dpi)
     import matplotlib.pyplot as plt
 
@@ -51,43 +59,122 @@ def read_histories(result, run_id=None) -> pd.DataFrame:
 
 def histories(result, run_id, channels, output=None, title=None):
     df = read_histories(result, run_id)
+    have = [c for c in df.columns if c not in ("run_id", "t")]
+    for ch in channels:
+        if ch not in df.columns:
+            import difflib
+
+            close = difflib.get_close_matches(ch, have, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else f"; have {', '.join(have)}"
+            raise ValueError(f"no history channel {ch!r}{hint}")
     plt = _plt()
     fig, axes = plt.subplots(len(channels), 1, figsize=(7, 2.2 * len(channels)), sharex=True)
     axes = [axes] if len(channels) == 1 else axes
     for ax, ch in zip(axes, channels):
-        if ch not in df.columns:
-            raise ValueError(f"no history channel {ch!r}; have {', '.join(c for c in df.columns if c not in ('run_id', 't'))}")
-        name, unit = LABELS.get(ch, (ch, ""))
+        name = LABELS.get(ch, ch)
+        unit, desc = info(ch)
         ax.plot(df["t"], df[ch], lw=1.2)
-        ax.set_ylabel(f"{name}\n[{unit}]", fontsize=8)
+        sign = "\n(sagging +)" if "sagging" in desc else "\n(downward +)" if "downward" in desc else ""
+        ax.set_ylabel(f"{name} [{pretty_unit(unit)}]{sign}" if unit else name, fontsize=8)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s] (downward positive)")
+    axes[-1].set_xlabel("t [s] (t = 0: leading axle at the left support)")
     fig.suptitle(title or f"{Path(result).name} run {df['run_id'].iloc[0]}", fontsize=9)
     return _save(fig, output or Path(result) / f"histories-{df['run_id'].iloc[0]}.png")
 
 
-def metric_curves(result, x, metrics, hue=None, output=None):
-    df = Store(Path(result)).read_summary()
+def _fmt_value(v):
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def curve_groups(df, grid_columns, x, mapped):
+    """Columns that split the runs into separate lines: the grid columns that vary, other than
+    ``x``, the seed (averaged) and the ``mapped`` ones (hue, style, facets)."""
+    mapped = [m for m in mapped if m]
+    skip = {x, "irregularity_seed", *mapped}
+    out = [c for c in grid_columns if c in df.columns and c not in skip and df[c].astype(str).nunique() > 1]
+    if mapped:  # a column tied to a mapped one (a zipped partner) splits nothing further
+        out = [c for c in out if df.astype({c: str}).groupby(mapped)[c].nunique().max() > 1]
+    return out
+
+
+def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=None, col=None, row=None):
+    """Metrics against ``x``: one line per combination of the other grid axes (coloured by
+    ``hue``, styled by ``style``, faceted by ``col`` / ``row``); runs that differ only in
+    ``irregularity_seed`` are averaged.  Column names may be dotted study keys."""
+    from .tables import filter_rows
+
+    store = Store(Path(result))
+    df = store.read_summary()
+    if df.empty:
+        raise ValueError(f"{result}: no stored results (run the study first)")
     df = df[df["status"] == "ok"]
     if df.empty:
         raise ValueError(f"{result}: no successful runs stored")
-    for c in [x] + list(metrics) + ([hue] if hue else []):
-        if c not in df.columns:
-            raise ValueError(f"no column {c!r} in {result}")
+    df = filter_rows(df, where)
+    if df.empty:
+        raise ValueError(f"{result}: no run matches --where {where}")
+    x = resolve(x, df.columns, "--x")
+    metrics = [resolve(m, df.columns, "--y") for m in metrics]
+    hue, style, col, row = (resolve(c, df.columns, f"--{o}") if c else None
+                            for c, o in ((hue, "hue"), (style, "style"), (col, "col"), (row, "row")))
+    manifest = store.read_manifest()
+    grid_cols = manifest.get("grid_columns") or [k.replace(".", "_") for k in manifest.get("grid_keys", [])]
+    lines = curve_groups(df, grid_cols, x, (hue, style, col, row))
+    seeds = "irregularity_seed" in df and df["irregularity_seed"].nunique() > 1
+
+    def values(c):
+        return sorted(df[c].dropna().unique(), key=lambda v: (str(type(v)), v)) if c else [None]
+
+    col_vals, row_vals = values(col), values(row)
+    panels_rows = [(m, rv) for m in metrics for rv in row_vals]
     plt = _plt()
-    fig, axes = plt.subplots(len(metrics), 1, figsize=(7, 2.4 * len(metrics)), sharex=True)
-    axes = [axes] if len(metrics) == 1 else axes
-    groups = df.groupby(hue) if hue else [(None, df)]
-    for ax, m in zip(axes, metrics):
-        for key, g in groups:
-            g = g.sort_values(x)
-            ax.plot(g[x], g[m], lw=1.2, label=None if key is None else f"{hue}={key}")
-        ax.set_ylabel(m, fontsize=8)
-        ax.grid(alpha=0.3)
-    if hue:
-        axes[0].legend(fontsize=7, ncol=2)
-    axes[-1].set_xlabel(x)
-    return _save(fig, output or Path(result) / f"curves-{x}.png")
+    fig, axes = plt.subplots(len(panels_rows), len(col_vals), squeeze=False, sharex=True, layout="constrained",
+                             figsize=(max(7, 4.2 * len(col_vals)) + 3.5, 2.5 * len(panels_rows) + 0.5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    dashes = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 3))]
+    hue_vals = {v: i for i, v in enumerate(values(hue))} if hue else {}
+    style_vals = {v: i for i, v in enumerate(values(style))} if style else {}
+    keys = [c for c in (hue, style) if c] + lines
+    combos = {}
+    for key, g in (df.groupby(keys, dropna=False, sort=True) if keys else [((), df)]):
+        key = key if isinstance(key, tuple) else (key,)
+        combos[key] = g
+    handles = {}
+    for ri, (m, rv) in enumerate(panels_rows):
+        for ci, cv in enumerate(col_vals):
+            ax = axes[ri][ci]
+            for li, (key, g) in enumerate(combos.items()):
+                kv = dict(zip(keys, key))
+                sub = g
+                if col:
+                    sub = sub[sub[col] == cv]
+                if row:
+                    sub = sub[sub[row] == rv]
+                if sub.empty:
+                    continue
+                if seeds:
+                    sub = sub.groupby(x, as_index=False)[m].mean()
+                sub = sub.sort_values(x)
+                color = colors[(hue_vals[kv[hue]] if hue else li) % len(colors)]
+                ls = dashes[style_vals[kv[style]] % len(dashes)] if style else "-"
+                text = ", ".join(f"{c}={_fmt_value(kv[c])}" for c in keys) or None
+                (h,) = ax.plot(sub[x], sub[m], lw=1.2, color=color, ls=ls, marker="." if len(sub) < 30 else None,
+                               label=text)
+                handles.setdefault(text, h)
+            ax.set_ylabel(axis_label(m), fontsize=8)
+            ax.grid(alpha=0.3)
+            facet = ", ".join(f"{c}={_fmt_value(v)}" for c, v in ((row, rv), (col, cv)) if c)
+            if facet:
+                ax.set_title(facet, fontsize=8)
+            if ri == len(panels_rows) - 1:
+                ax.set_xlabel(axis_label(x))
+    if any(k for k in handles):
+        named = [k for k in handles if k]
+        fig.legend([handles[k] for k in named], named, fontsize=7, loc="outside right upper",
+                   ncol=1 if len(named) <= 14 else 2)
+    note = f" (mean over {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
+    fig.suptitle(f"{Path(result).name}: {', '.join(metrics)} against {x}{note}", fontsize=9)
+    return _save(fig, output or Path(result) / f"curves-{x}.png", layout=True)
 
 
 ENVELOPE_METRICS_TEXT = "bridge_mid_disp_max,bridge_mid_acc_max,bridge_mid_moment_max,daf_disp,car_acc_max_all"
@@ -107,6 +194,8 @@ def envelopes(result, metrics, output=None, title=None):
     manifest = store.read_manifest()
     cols = group_columns(manifest.get("grid_keys", []))
     metrics = [m for m in metrics if m in df.columns and df[m].notna().any()]
+    if not metrics:
+        raise ValueError(f"{result}: none of the requested metrics has a value in the stored runs")
     plt = _plt()
     fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.3 * len(metrics)), sharex=True)
     axes = [axes] if len(metrics) == 1 else axes
@@ -132,14 +221,14 @@ def envelopes(result, metrics, output=None, title=None):
         if m == "bridge_mid_acc_max":
             for track, lim in design.DECK_ACCELERATION_LIMIT.items():
                 ax.axhline(lim, color="r", ls="--", lw=0.9)
-                ax.annotate(f"{lim} m/s2 ({track})", (0.01, lim), xycoords=("axes fraction", "data"),
+                ax.annotate(f"{lim} m/s² ({track})", (0.01, lim), xycoords=("axes fraction", "data"),
                             fontsize=7, color="r", va="bottom")
         if m in ("car_acc_max_all", "car_acc_max"):
             for name, lim in design.COMFORT_LEVELS:
                 ax.axhline(lim, color="darkorange", ls="--", lw=0.8)
-                ax.annotate(f"{lim} m/s2 ({name})", (0.01, lim), xycoords=("axes fraction", "data"),
+                ax.annotate(f"{lim} m/s² ({name})", (0.01, lim), xycoords=("axes fraction", "data"),
                             fontsize=7, color="darkorange", va="bottom")
-        ax.set_ylabel(m, fontsize=8)
+        ax.set_ylabel(axis_label(m), fontsize=8)
         ax.grid(alpha=0.3)
     if len(curves) > 1:
         axes[0].legend(fontsize=6, ncol=3)

@@ -62,7 +62,7 @@ def run_one(run_id: str, case: dict, histories: bool):
         row.update(peaks)
         row["status"] = "ok"
         row["error"] = ""
-        row["warnings"] = "; ".join(dict.fromkeys(str(w.message) for w in caught))
+        row["warnings"] = "; ".join(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
         row["n_steps"] = len(resp.t) - 1
         if histories:
             import pyarrow as pa
@@ -135,7 +135,7 @@ def run_peaks_batch(items):
                     warnings.simplefilter("always", ResolutionWarning)
                     _check_resolution(bridge, s, speed, irr)
                 runs.append((bridge, speed, acc, irr, dt))
-                ok.append((rid, "; ".join(str(w.message) for w in caught), nsteps))
+                ok.append((rid, "; ".join(f"{w.category.__name__}: {w.message}" for w in caught), nsteps))
             except Exception as exc:
                 out.append(_failed(rid, exc))
         if not runs:
@@ -196,7 +196,7 @@ class Outcome:
 def _progress(total, enabled):
     from tqdm import tqdm
 
-    return tqdm(total=total, disable=not enabled, file=sys.stderr, unit="run", mininterval=0.5,
+    return tqdm(total=total, disable=not enabled or not total, file=sys.stderr, unit="run", mininterval=0.5,
                 dynamic_ncols=True, smoothing=0.1)
 
 

@@ -137,6 +137,7 @@ class Store:
         if not rows:
             return
         table = pa.Table.from_pylist(rows)
+        from .columns import with_units; table = with_units(table)  # noqa: E702  units + descriptions per field
         table = table.replace_schema_metadata({b"vbi_study": json.dumps(meta, default=str).encode()})
         i = self._next_index(self.summary_dir)
         atomic_write_table(self.summary_dir / f"part-{i:06d}.parquet", table)

@@ -43,9 +43,11 @@ SCHEMA = {
                 "path": STRING, "count": INTEGER},
     "bridge": {"preset": STRING, "span": NUMBER, "E": NUMBER, "I": NUMBER, "mass": NUMBER,
                "damping_ratio": NUMBER, "damping_constant": NUMBER, "damping": STRING,
-               "type": STRING, "track": STRING, "additional_damping": BOOL},
+               "type": STRING, "track": STRING, "additional_damping": BOOL,
+               "damping_model": STRING, "sections": INTEGER},
     "speed": NUMBER,
     "acceleration": NUMBER,
+    "approach": NUMBER,
     "irregularity": {"kind": STRING, "depth": NUMBER, "length": NUMBER, "position": NUMBER,
                      "spectrum": STRING, "class": INTEGER, "band": LIST, "components": INTEGER,
                      "seed": INTEGER, "path": STRING},
@@ -194,7 +196,8 @@ def _axis_values(spec, err, field):
             err(field, "linspace takes [start, stop, count]")
         if not float(ls[2]).is_integer() or ls[2] < 1:
             err(field, f"linspace count must be a positive integer, got {ls[2]!r}")
-        values = [float(x) for x in np.linspace(ls[0], ls[1], int(ls[2]))]
+        # rounded to 12 digits like start/stop/step, so 0.02 is stored as 0.02 (equality works)
+        values = [float(round(x, 12)) for x in np.linspace(ls[0], ls[1], int(ls[2]))]
     elif isinstance(spec, dict) and {"start", "stop", "step"} <= set(spec):
         if set(spec) != {"start", "stop", "step"} or not all(_is_number(spec[k]) for k in spec):
             err(field, "a range takes numbers start, stop and step")

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..response import METRIC_UNITS, METRICS
+from ..response import METRICS
+from .columns import unit
 from .store import Store
 
 FORMATS = ("text", "markdown", "csv", "latex")
@@ -21,9 +22,16 @@ def load_summary(study_dir, where: dict | None = None) -> pd.DataFrame:
     df = store.read_summary()
     if df.empty:
         raise ValueError(f"{study_dir}: no stored results (run the study first)")
+    return filter_rows(df, where)
+
+
+def filter_rows(df: pd.DataFrame, where: dict | None) -> pd.DataFrame:
+    """Rows whose columns equal the given values (``{column or dotted key: value}``); numbers
+    compare to 1e-12 relative, anything else as text."""
+    from .columns import resolve
+
     for k, v in (where or {}).items():
-        if k not in df.columns:
-            raise ValueError(f"--where: no column {k!r}")
+        k = resolve(k, df.columns, "--where")
         col = df[k]
         try:
             df = df[(col.astype(float) - float(v)).abs() <= 1e-12 * max(1.0, abs(float(v)))]
@@ -141,10 +149,10 @@ def render(table: pd.DataFrame, fmt: str = "text", by: str = "") -> str:
     head = ["metric", "unit", "source"] + [f"{by}={c}" if by else str(c) for c in table.columns]
     body = []
     for (m, src), vals in table.iterrows():
-        body.append([m, METRIC_UNITS.get(m, ""), src] + [_fmt(v, src) for v in vals])
+        body.append([m, unit(m), src] + [_fmt(v, src) for v in vals])
     if fmt == "csv":
         raw = [["metric", "unit", "source"] + list(table.columns)]
-        raw += [[m, METRIC_UNITS.get(m, ""), src] + [repr(float(v)) for v in vals] for (m, src), vals in table.iterrows()]
+        raw += [[m, unit(m), src] + [repr(float(v)) for v in vals] for (m, src), vals in table.iterrows()]
         return "\n".join(",".join(r) for r in raw) + "\n"
     if fmt == "markdown":
         lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * len(table.columns)) + "|"]

@@ -1,0 +1,177 @@
+"""Units and meanings of every summary column, and the one naming of columns.
+
+A study key is a dotted path (``bridge.damping_ratio``); its summary column is the same path
+with underscores (``bridge_damping_ratio``).  :data:`PARAMETERS` documents every study key (type,
+unit, default, meaning): the study reference ``docs/study-reference.md`` is generated from it,
+the Parquet store writes its units into the field metadata, and tables and plot axes read it.
+The metric units come from :data:`vbi_study.metrics.METRIC_INFO`.
+"""
+
+from __future__ import annotations
+
+import difflib
+
+from ..metrics import HISTORY_INFO, METRIC_INFO
+
+#: ``{dotted study key: (type, unit, default, meaning)}``; the types are those of
+#: ``study.SCHEMA`` (a test fails when the two differ).  ``—`` as default: required or none.
+PARAMETERS = {
+    "name": ("string", "", "required", "study name; results go to `<out>/<name>/` (letters, digits, `.`, `_`, `-`)"),
+    "description": ("string", "", "—", "free text, kept in the provenance"),
+    "vehicle.preset": ("string", "", "—", "`lou-zeng-2007` (paper, Table 1) or `lou-zeng-2007-section4`; "
+                                          "the freight-car keys below override it"),
+    "vehicle.kind": ("string", "", "freight-car", "`freight-car`, `moving-force`, `train`, `hslm-a` or `csv`"),
+    "vehicle.mc": ("number", "kg", "—", "car-body mass"),
+    "vehicle.Jc": ("number", "kg*m2", "—", "car-body pitch inertia about its centre of gravity"),
+    "vehicle.kv": ("number", "N/m", "—", "suspension stiffness of one bogie"),
+    "vehicle.cv": ("number", "N*s/m", "—", "suspension damping of one bogie"),
+    "vehicle.mt": ("number", "kg", "—", "bogie-frame mass"),
+    "vehicle.Jt": ("number", "kg*m2", "—", "bogie-frame pitch inertia"),
+    "vehicle.mw": ("number", "kg", "—", "wheelset mass"),
+    "vehicle.L1": ("number", "m", "—", "car-body centre of gravity back to the rear bogie centre"),
+    "vehicle.L2": ("number", "m", "—", "car-body centre of gravity forward to the front bogie centre"),
+    "vehicle.Lt": ("number", "m", "—", "half the bogie wheelbase"),
+    "vehicle.axles": ("list", "m, N", "—", "moving forces: list of `{offset, load}`, offset behind the "
+                                           "leading axle [m], load downward [N]"),
+    "vehicle.cars": ("list", "", "—", "train: list of vehicles, each with an optional `count`"),
+    "vehicle.spacing": ("number-or-list", "m", "—", "train: gap from one vehicle's last axle to the next "
+                                                    "one's first (one number or one per gap)"),
+    "vehicle.train": ("string", "", "—", "hslm-a: the universal train `A1` … `A10` (EN 1991-2 Annex E)"),
+    "vehicle.path": ("string", "", "—", "csv: file with columns `offset` [m] and `load` [N]"),
+    "vehicle.count": ("integer", "", "1", "train of `count` paper cars (with `kind: train`, no `cars`)"),
+    "bridge.preset": ("string", "", "—", "`lou-zeng-2007` (paper) or `lou-zeng-2007-section4`"),
+    "bridge.span": ("number", "m", "required", "span length L of the simply supported beam"),
+    "bridge.E": ("number", "Pa", "required", "Young's modulus"),
+    "bridge.I": ("number", "m4", "required", "second moment of area"),
+    "bridge.mass": ("number", "kg/m", "required", "mass per unit length"),
+    "bridge.damping_ratio": ("number", "-", "0 (undamped)", "damping ratio ζ (see `damping_model`)"),
+    "bridge.damping_constant": ("number", "s", "0", "material (Kelvin–Voigt) damping constant a_b of Eqs. 45–48"),
+    "bridge.damping": ("string", "", "—", "`en1991-table-6.6`: ζ from EN 1991-2 Table 6.6 by span and `type`"),
+    "bridge.type": ("string", "", "—", "deck type for Table 6.6 (with `damping`)"),
+    "bridge.track": ("string", "", "ballasted", "`ballasted` (deck-acceleration limit 3.5 m/s²) or "
+                                                 "`direct-fastened` (5 m/s²)"),
+    "bridge.additional_damping": ("bool", "", "false", "add the EN 1991-2 additional damping Δζ of short spans"),
+    "bridge.damping_model": ("string", "", "rayleigh", "`rayleigh`: Eq. 51 on modes 1–2 (over-damps higher "
+                                                       "modes, ζ5 ≈ 5ζ); `modal`: the same ζ on every mode"),
+    "bridge.sections": ("integer", "", "enough for the modes used", "number of equally spaced deck sections "
+                                                                    "where bridge peaks are taken (midspan always one)"),
+    "speed": ("number", "m/s", "required", "vehicle speed at t = 0"),
+    "acceleration": ("number", "m/s2", "0", "constant acceleration of the vehicle"),
+    "approach": ("number", "m", "chosen from the vehicle", "rigid track before the bridge on which the vehicle "
+                                                           "starts in static equilibrium (the start-up transient "
+                                                           "decays before the bridge)"),
+    "irregularity.kind": ("string", "", "smooth", "`smooth`, `cosine-dip`, `random` or `profile-csv`"),
+    "irregularity.depth": ("number", "m", "required (cosine-dip)", "dip depth (downward positive)"),
+    "irregularity.length": ("number", "m", "required (cosine-dip)", "dip length"),
+    "irregularity.position": ("number", "m", "span / 2", "x of the dip's deepest point from the left support"),
+    "irregularity.spectrum": ("string", "", "required (random)", "`fra`, `german-low` or `german-high`"),
+    "irregularity.class": ("integer", "", "required (fra)", "FRA track class 1 … 6"),
+    "irregularity.band": ("list", "m", "the spectrum's range", "[shortest, longest] wavelength"),
+    "irregularity.components": ("integer", "", "1000", "harmonic components of the random profile"),
+    "irregularity.seed": ("integer", "", "0", "random seed (the first of `seeds` profiles)"),
+    "irregularity.path": ("string", "", "required (profile-csv)", "profile-csv: file with columns `x` [m] "
+                                                                  "and `r` [m] (r downward positive)"),
+    "solver.method": ("string", "", "wilson-theta", "`wilson-theta` or `newmark`"),
+    "solver.theta": ("number", "-", "1.4", "Wilson θ"),
+    "solver.beta": ("number", "-", "0.25", "Newmark β"),
+    "solver.gamma": ("number", "-", "0.5", "Newmark γ"),
+    "solver.dt": ("number", "s", "0.005", "time step (the paper's); printed when not given"),
+    "solver.modes": ("integer", "", "1", "beam modes n; printed when not given"),
+    "solver.tail": ("number", "s", "see docs/model.md", "free-vibration time after the last axle leaves"),
+    "gravity": ("number", "m/s2", "9.81", "gravitational acceleration"),
+    "histories": ("bool", "", "false", "store time histories (`histories.parquet`)"),
+    "seeds": ("integer", "", "1", "random profiles per grid point (Monte Carlo; needs `irregularity.kind: random`)"),
+    "grid": ("grid", "", "—", "dotted keys → list, `{linspace: [a, b, n]}` or `{start, stop, step}`; "
+                              "`zip:` groups axes varied together"),
+    "reference.table": ("string", "", "—", "table printed beside the results (`paper-table1`, `paper-table2` or a CSV)"),
+    "reference.by": ("string", "", "first grid key", "column whose values are the table's columns"),
+    "refine.metric": ("string", "", "bridge_mid_acc_max", "metric whose peaks over speed are refined"),
+    "refine.peaks": ("integer", "", "2", "largest local maxima refined per curve"),
+    "refine.width": ("number", "m/s", "1.0", "half-width of the refined speed window"),
+    "refine.step": ("number", "m/s", "0.1", "speed step inside the window"),
+}
+
+#: Columns every summary row has besides the parameters and metrics.
+RUN_COLUMNS = {
+    "run_id": ("", "content hash of the resolved case (16 hex digits)"),
+    "status": ("", "ok or failed"),
+    "error": ("", "the error of a failed run"),
+    "warnings": ("", "warnings raised by the run (e.g. ResolutionWarning), '; '-separated"),
+    "n_steps": ("", "time steps of the run"),
+    "elapsed_s": ("s", "compute time of the run"),
+}
+
+_BY_COLUMN = {k.replace(".", "_"): k for k in PARAMETERS}
+
+_PRETTY = {"m/s2": "m/s²", "N*m": "N·m", "kg*m2": "kg·m²", "N*s/m": "N·s/m", "m4": "m⁴"}
+
+
+def column_name(key: str) -> str:
+    """Summary column of a dotted study key (``bridge.damping_ratio`` -> ``bridge_damping_ratio``)."""
+    return key.replace(".", "_")
+
+
+def info(column: str) -> tuple[str, str]:
+    """``(unit, description)`` of a summary or history column; ``("", "")`` when unknown."""
+    if column in METRIC_INFO:
+        return METRIC_INFO[column]
+    if column in HISTORY_INFO:
+        return HISTORY_INFO[column]
+    if column in RUN_COLUMNS:
+        return RUN_COLUMNS[column]
+    key = _BY_COLUMN.get(column) or (column if column in PARAMETERS else None)
+    if key:
+        _, unit, _, meaning = PARAMETERS[key]
+        return unit, meaning
+    return "", ""
+
+
+def unit(column: str) -> str:
+    return info(column)[0]
+
+
+def pretty_unit(u: str) -> str:
+    return _PRETTY.get(u, u)
+
+
+def label(column: str) -> str:
+    """Axis or header label: ``speed [m/s]``, ``daf_disp [-]``; the bare name when unitless."""
+    u = unit(column)
+    return f"{column} [{pretty_unit(u)}]" if u and u != "bool" else column
+
+
+def field_metadata(schema):
+    """The Arrow ``schema`` with ``unit`` and ``description`` in each known field's metadata."""
+    import pyarrow as pa
+
+    fields = []
+    for f in schema:
+        u, d = info(f.name)
+        if u or d:
+            meta = dict(f.metadata or {})
+            meta.update({b"unit": u.encode(), b"description": d.encode()})
+            f = f.with_metadata(meta)
+        fields.append(f)
+    return pa.schema(fields, metadata=schema.metadata)
+
+
+def with_units(table):
+    """``table`` with :func:`field_metadata` applied (same columns and types)."""
+    return table.cast(field_metadata(table.schema))
+
+
+def resolve(name: str, columns, what: str = "column") -> str:
+    """The summary column ``name`` names: itself, or a dotted study key in underscore form.
+
+    Raises ``ValueError`` with a "did you mean" hint otherwise."""
+    cols = list(columns)
+    if name in cols:
+        return name
+    under = column_name(name)
+    if under in cols:
+        return under
+    dotted = {_BY_COLUMN.get(c, c): c for c in cols}
+    choices = cols + [k for k in dotted if k not in cols]
+    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.6)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    raise ValueError(f"{what}: no column {name!r}{hint}")
