@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
 
 import click
 
 from .. import __version__
+from .columns import split_warnings, warning_counts
 
 
 def _fail(message: str, code: int = 2):
@@ -78,33 +78,6 @@ def physics_defaults(study) -> list[str]:
                       ("dt", f"solver.dt = {study.base['solver']['dt']:g} s")):
         if key not in solver and f"solver.{key}" not in gridded and "solver" not in gridded:
             out.append(text)
-    return out
-
-
-_WARNING_SPLIT = re.compile(r"; (?=[A-Za-z_]\w*Warning: )")
-
-
-def split_warnings(text) -> list[str]:
-    """The messages of a ``warnings`` cell (``"ResolutionWarning: ...; UserWarning: ..."``)."""
-    return [m.strip() for m in _WARNING_SPLIT.split(str(text or "")) if m.strip()]
-
-
-def warning_counts(df) -> dict:
-    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column, where the kind
-    is the warning class stored before each message (``ResolutionWarning: ...``)."""
-    out: dict = {}
-    if df.empty or "warnings" not in df:
-        return out
-    for text in df["warnings"].fillna(""):
-        seen = set()
-        for msg in split_warnings(text):
-            head = msg.split(":", 1)[0]
-            kind = head if ":" in msg and head.endswith("Warning") and " " not in head else "Warning"
-            if kind in seen:
-                continue
-            seen.add(kind)
-            n, first = out.get(kind, (0, msg))
-            out[kind] = (n + 1, first)
     return out
 
 

@@ -10,6 +10,7 @@ The metric units come from :data:`vbi_study.metrics.METRIC_INFO`.
 from __future__ import annotations
 
 import difflib
+import re
 
 from ..metrics import HISTORY_INFO, METRIC_INFO
 
@@ -175,3 +176,30 @@ def resolve(name: str, columns, what: str = "column") -> str:
     close = difflib.get_close_matches(name, choices, n=1, cutoff=0.6)
     hint = f" (did you mean '{close[0]}'?)" if close else ""
     raise ValueError(f"{what}: no column {name!r}{hint}")
+
+
+_WARNING_SPLIT = re.compile(r"; (?=[A-Za-z_]\w*Warning: )")
+
+
+def split_warnings(text) -> list[str]:
+    """The messages of a ``warnings`` cell (``"ResolutionWarning: ...; UserWarning: ..."``)."""
+    return [m.strip() for m in _WARNING_SPLIT.split(str(text or "")) if m.strip()]
+
+
+def warning_counts(df) -> dict:
+    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column, where the kind
+    is the warning class stored before each message (``ResolutionWarning: ...``)."""
+    out: dict = {}
+    if df.empty or "warnings" not in df:
+        return out
+    for text in df["warnings"].fillna(""):
+        seen = set()
+        for msg in split_warnings(text):
+            head = msg.split(":", 1)[0]
+            kind = head if ":" in msg and head.endswith("Warning") and " " not in head else "Warning"
+            if kind in seen:
+                continue
+            seen.add(kind)
+            n, first = out.get(kind, (0, msg))
+            out[kind] = (n + 1, first)
+    return out
