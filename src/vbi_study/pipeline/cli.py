@@ -309,7 +309,7 @@ def report(result, output, max_rows):
 
 @main.command(short_help="Design check of a stored speed sweep (EN 1991-2 limits).")
 @click.argument("result", type=click.Path(file_okay=False))
-@click.option("--format", "fmt", type=click.Choice(["markdown", "csv"]), default="markdown")
+@click.option("--format", "fmt", type=click.Choice(["markdown", "csv"]), default="markdown", help="Output format.")
 @click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
 def check(result, fmt, where):
     """Design-check summary of a stored speed sweep: envelope over speed against EN 1991-2 limits.

@@ -89,6 +89,11 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             text = design_report(checks, arg)
             atomic_write_bytes(out / arg["output"], text.encode())
             yield f"design report -> {out / arg['output']}"
+        elif kind == "report":
+            from .report import write_report
+
+            path = write_report(out / arg["result"], out / arg["output"])
+            yield f"report -> {path}"
         elif kind == "comparison":
             text = comparison_report(tables)
             atomic_write_bytes(out / arg["output"], text.encode())
