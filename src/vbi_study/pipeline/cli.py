@@ -69,11 +69,8 @@ def physics_defaults(study) -> list[str]:
     out = []
     damped = ({"damping_ratio", "damping", "damping_constant"} & set(bridge)
               or any(k.startswith("bridge.damping") or k == "bridge" for k in gridded))
-    if not damped and "preset" not in bridge:
+    if not damped and "preset" not in bridge:  # a preset brings its own damping ratio
         out.append("bridge.damping_ratio = 0 (undamped)")
-    elif not damped:
-        out.append(f"bridge.damping_ratio = {study.base['bridge']['damping_ratio']:g} (from preset "
-                   f"{bridge['preset']})")
     for key, text in (("modes", f"solver.modes = {study.base['solver']['modes']}"),
                       ("dt", f"solver.dt = {study.base['solver']['dt']:g} s")):
         if key not in solver and f"solver.{key}" not in gridded and "solver" not in gridded:

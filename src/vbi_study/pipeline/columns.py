@@ -103,6 +103,21 @@ RUN_COLUMNS = {
     "elapsed_s": ("s", "compute time of the run"),
 }
 
+#: Columns of the design-check table (``sweeps.design_check``), one row per sweep curve.
+CHECK_COLUMNS = {
+    "track": ("", "ballasted or direct-fastened (sets the deck-acceleration limit)"),
+    "deck_acc_max": ("m/s2", "largest deck acceleration of the curve, over speed"),
+    "at_speed": ("m/s", "speed of deck_acc_max"),
+    "deck_acc_limit": ("m/s2", "EN 1991-2 deck-acceleration limit for the track"),
+    "deck_acc_margin": ("m/s2", "limit minus peak (negative: the limit is exceeded)"),
+    "deck_acc_pass": ("", "pass or FAIL against the limit"),
+    "car_acc_max": ("m/s2", "largest car-body acceleration of any car, over speed"),
+    "comfort": ("", "EN 1990 A2 comfort level of car_acc_max"),
+    "daf_disp_max": ("-", "largest dynamic amplification of the midspan deflection, over speed"),
+    "n0_hz": ("Hz", "first natural frequency of the deck"),
+    "resonance_speeds": ("m/s", "predicted resonance speeds v = n0 d / i inside the swept range"),
+}
+
 _BY_COLUMN = {k.replace(".", "_"): k for k in PARAMETERS}
 
 _PRETTY = {"m/s2": "m/s²", "N*m": "N·m", "kg*m2": "kg·m²", "N*s/m": "N·s/m", "m4": "m⁴"}

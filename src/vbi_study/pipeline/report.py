@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..metrics import METRIC_INFO
-from .columns import info, pretty_unit, warning_counts
+from .columns import CHECK_COLUMNS, info, pretty_unit, warning_counts
 from .store import Store, atomic_write_bytes
 
 CSS = """
@@ -94,8 +94,8 @@ def _num(x) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
-def _head(column: str, sortable=False) -> str:
-    unit, desc = info(column)
+def _head(column: str, lookup=None) -> str:
+    unit, desc = (lookup or info)(column)
     u = f' <span class="unit">[{_e(pretty_unit(unit))}]</span>' if unit else ""
     return f'<th data-col="{_e(column)}" title="{_e(desc)}">{_e(column)}{u}</th>'
 
@@ -110,9 +110,9 @@ def _cell(v) -> str:
     return f"<td>{_e(v)}</td>"
 
 
-def _table(df: pd.DataFrame, attrs: str = "") -> str:
+def _table(df: pd.DataFrame, attrs: str = "", lookup=None) -> str:
     rows = ["<tr>" + "".join(_cell(v) for v in r) + "</tr>" for r in df.itertuples(index=False)]
-    return (f"<table{attrs}><thead><tr>" + "".join(_head(c) for c in df.columns) + "</tr></thead><tbody>"
+    return (f"<table{attrs}><thead><tr>" + "".join(_head(c, lookup) for c in df.columns) + "</tr></thead><tbody>"
             + "".join(rows) + "</tbody></table>")
 
 
@@ -219,13 +219,18 @@ def build_report(result, max_rows: int = 5000) -> str:
 
     # design check
     P.append("<h2 id=\"check\">Design check</h2>")
-    try:
-        chk = design_check(df, manifest, manifest.get("base_case", {}))
-        P.append("<p>One row per sweep curve: the envelope over speed against the EN 1991-2 limits "
-                 "(check the figures against the standard before design use).</p>" + '<div class="wide">' + _table(chk, ' id="check-table"') + "</div>"
-                 if not chk.empty else "<p class=\"muted\">No successful runs to check.</p>")
-    except (KeyError, ValueError, TypeError) as exc:
-        P.append(f"<p class=\"muted\">No design check for this study ({_e(type(exc).__name__)}: {_e(exc)}).</p>")
+    if "speed" not in grid_cols:
+        P.append("<p class=\"muted\">No design check: the study does not sweep speed.</p>")
+    else:
+        try:
+            chk = design_check(df, manifest, manifest.get("base_case", {}))
+            lookup = lambda c: CHECK_COLUMNS.get(c) or info(c)  # noqa: E731
+            P.append("<p>One row per sweep curve: the envelope over speed against the EN 1991-2 limits "
+                     "(check the figures against the standard before design use).</p><div class=\"wide\">"
+                     + _table(chk, ' id="check-table"', lookup) + "</div>"
+                     if not chk.empty else "<p class=\"muted\">No successful runs to check.</p>")
+        except (KeyError, ValueError, TypeError) as exc:
+            P.append(f"<p class=\"muted\">No design check for this study ({_e(type(exc).__name__)}: {_e(exc)}).</p>")
 
     # figures
     P.append("<h2 id=\"figures\">Figures</h2>")
