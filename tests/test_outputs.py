@@ -293,3 +293,27 @@ def test_readme_timings_come_from_the_benchmark_file():
     assert quoted, "README quotes no timing from results/benchmarks.md"
     for value in quoted:
         assert re.search(rf"\b{re.escape(value)} s\b", bench), value
+
+
+def test_monte_carlo_curves_average_the_seeds(tmp_path, figures):
+    (tmp_path / "mc.yaml").write_text(textwrap.dedent("""
+        name: mc
+        vehicle: {preset: lou-zeng-2007}
+        bridge: {preset: lou-zeng-2007}
+        speed: 20.0
+        irregularity: {kind: random, spectrum: fra, class: 4, band: [1.524, 100.0], components: 100, seed: 1}
+        solver: {dt: 0.005, modes: 1}
+        seeds: 3
+        grid:
+          irregularity.class: [4, 6]
+          speed: [20.0, 30.0]
+        """))
+    code, out = cli("run", tmp_path / "mc.yaml", "--out", tmp_path / "r", "-q")
+    assert code == 0, out
+    plots.metric_curves(tmp_path / "r" / "mc", "speed", ["car_acc_max_all"])
+    ax = figures[0].axes[0]
+    df = pd.read_parquet(tmp_path / "r" / "mc" / "summary.parquet")
+    mean = df.groupby(["irregularity_class", "speed"])["car_acc_max_all"].mean()
+    drawn = {ln.get_label(): list(ln.get_ydata()) for ln in _lines(ax)}
+    assert drawn == {f"irregularity_class={c}": list(mean.loc[c]) for c in (4, 6)}
+    assert "mean over 3 seeds" in figures[0]._suptitle.get_text()

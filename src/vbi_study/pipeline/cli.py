@@ -136,7 +136,7 @@ def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
         from .tables import build_table, load_summary, read_reference, render
 
         ref = read_reference(s.reference["table"])
-        by = s.reference.get("by") or s.grid_keys()[0].replace(".", "_")
+        by = (s.reference.get("by") or s.grid_keys()[0]).replace(".", "_")
         try:
             click.echo(render(build_table(load_summary(dest), by, reference=ref), "text", by))
         except ValueError:
@@ -173,7 +173,9 @@ def expand(study, limit):
     click.echo(f"{s.n_runs} runs" + (f" {plan}" if plan else ""))
     for d in physics_defaults(s):
         click.echo(f"default: {d}")
-    head = ["run_id"] + [k for k in keys]
+    from .columns import label
+
+    head = ["run_id"] + [label(k) for k in keys]
     rows = []
     for i, (rid, gv, _) in enumerate(s.cases()):
         if limit and i >= limit:

@@ -203,7 +203,7 @@ def build_report(result, max_rows: int = 5000) -> str:
     P.append("<h2 id=\"summary\">Summary</h2>")
     ref_spec = manifest.get("reference") or {}
     if ref_spec.get("table") and not ok.empty:
-        by = ref_spec.get("by") or (grid_cols[0] if grid_cols else None)
+        by = (ref_spec.get("by") or (grid_cols[0] if grid_cols else "")).replace(".", "_")
         try:
             t = build_table(df, by, reference=read_reference(ref_spec["table"]))
             flat = t.reset_index()

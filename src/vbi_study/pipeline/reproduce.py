@@ -40,7 +40,13 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
         if kind == "run":
             study = load_study(base / arg)
             res = run_study(study, out=out, jobs=jobs, progress=False)
-            yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored"
+            from .columns import warning_counts
+            from .store import Store
+
+            stored = Store(out / study.name).read_summary(columns=["status", "warnings"])
+            warned = "".join(f", {n} with {kind}" for kind, (n, _) in
+                             warning_counts(stored[stored["status"] == "ok"] if not stored.empty else stored).items())
+            yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored{warned}"
         elif kind == "table":
             df = load_summary(out / arg["result"])
             ref = read_reference(arg["reference"]) if arg.get("reference") else None
