@@ -153,7 +153,7 @@ def test_expand_and_table(tmp_path):
     csv_out = invoke("table", tmp_path / "out" / "t1", "--by", "solver_modes", "--format", "csv",
                      "--reference", "paper-table1").output
     rows = [line.split(",") for line in csv_out.splitlines()]
-    ref = [r for r in rows if r[0] == "bridge_mid_disp_max" and r[2] == "reference"][0]
+    ref = [r for r in rows if r[0] == "bridge_mid_disp_max" and r[2] == "paper"][0]  # the paper's row
     assert float(ref[3]) == 9.707e-4  # the printed Table 1 value, n = 1
     dev = [r for r in rows if r[0] == "bridge_mid_disp_max" and r[2] == "deviation %"][0]
     assert abs(float(dev[3])) < 1.0

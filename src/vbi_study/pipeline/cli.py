@@ -133,12 +133,13 @@ def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
         click.echo("interrupted: finished runs are stored; run again to resume", err=True)
         sys.exit(130)
     if s.reference and res.ok and _verbosity() >= 0:
-        from .tables import build_table, load_summary, read_reference, render
+        from .tables import build_table, load_summary, read_reference, reference_label, render
 
         ref = read_reference(s.reference["table"])
         by = (s.reference.get("by") or s.grid_keys()[0]).replace(".", "_")
         try:
-            click.echo(render(build_table(load_summary(dest), by, reference=ref), "text", by))
+            click.echo(render(build_table(load_summary(dest), by, reference=ref,
+                                          reference_label=reference_label(s.reference["table"])), "text", by))
         except ValueError:
             pass
     sys.exit(1 if res.failed else 0)
@@ -232,7 +233,7 @@ def table(result, by, fmt, reference, where, metrics, percentiles):
     from ..response import METRICS
     from .columns import resolve
     from .store import Store
-    from .tables import build_table, load_summary, read_reference, render
+    from .tables import build_table, load_summary, read_reference, reference_label, render
 
     mlist = tuple(_metric_list(metrics)) if metrics else METRICS
     try:
@@ -243,7 +244,8 @@ def table(result, by, fmt, reference, where, metrics, percentiles):
             reference = ref_spec.get("table")
         ref = read_reference(reference) if reference else None
         pct = tuple(float(p) for p in percentiles.split(",") if p.strip())
-        click.echo(render(build_table(df, by, mlist, reference=ref, percentiles=pct), fmt, by), nl=False)
+        click.echo(render(build_table(df, by, mlist, reference=ref, percentiles=pct,
+                                      reference_label=reference_label(reference)), fmt, by), nl=False)
     except ValueError as exc:
         _fail(str(exc))
 

@@ -155,7 +155,7 @@ def build_report(result, max_rows: int = 5000) -> str:
     """The HTML text of the report of the stored study ``result`` (``results/<name>``)."""
     from . import plots
     from .sweeps import design_check
-    from .tables import build_table, read_reference
+    from .tables import build_table, read_reference, reference_label
 
     result = Path(result)
     store = Store(result)
@@ -205,12 +205,13 @@ def build_report(result, max_rows: int = 5000) -> str:
     if ref_spec.get("table") and not ok.empty:
         by = (ref_spec.get("by") or (grid_cols[0] if grid_cols else "")).replace(".", "_")
         try:
-            t = build_table(df, by, reference=read_reference(ref_spec["table"]))
+            label = reference_label(ref_spec["table"])
+            t = build_table(df, by, reference=read_reference(ref_spec["table"]), reference_label=label)
             flat = t.reset_index()
             flat.insert(1, "unit", [pretty_unit(info(m)[0]) for m in flat["metric"]])
             flat.columns = [str(c) if c in ("metric", "unit", "source") else f"{by}={c}" for c in flat.columns]
-            P.append(f"<p>Metrics of the runs beside the reference table <code>{_e(ref_spec['table'])}</code>; "
-                     "deviation % = 100 (vbi-study / reference − 1).</p>" + '<div class="wide">' + _plain_table(flat) + "</div>")
+            P.append(f"<p>Metrics of the runs beside the reference table <code>{_e(ref_spec['table'])}</code> "
+                     f"(rows <i>{_e(label)}</i>); deviation % = 100 (vbi-study / {_e(label)} − 1).</p>" + '<div class="wide">' + _plain_table(flat) + "</div>")
         except ValueError as exc:
             P.append(f"<p class=\"muted\">No reference table: {_e(exc)}</p>")
     ranges = metric_ranges(ok, grid_cols)

@@ -12,7 +12,7 @@ from ..response import METRICS
 from .runner import run_study
 from .store import atomic_write_bytes
 from .study import load_study
-from .tables import build_table, load_summary, read_reference, render
+from .tables import build_table, load_summary, read_reference, reference_label, render
 
 
 def _steps(pipeline_file):
@@ -50,7 +50,7 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
         elif kind == "table":
             df = load_summary(out / arg["result"])
             ref = read_reference(arg["reference"]) if arg.get("reference") else None
-            t = build_table(df, arg["by"], reference=ref)
+            t = build_table(df, arg["by"], reference=ref, reference_label=reference_label(arg.get("reference")))
             tables[arg["result"]] = t
             stem = out / arg["output"]
             atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())

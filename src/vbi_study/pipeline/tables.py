@@ -80,8 +80,13 @@ def _match(label: str, ref_cols: dict):
     return None
 
 
+def reference_label(name: str | None) -> str:
+    """Row label of a reference table: ``paper`` for the paper's printed tables."""
+    return "paper" if name and Path(str(name)).stem.startswith("paper-table") else "reference"
+
+
 def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | None = None,
-                percentiles=(5, 50, 95)) -> pd.DataFrame:
+                percentiles=(5, 50, 95), reference_label: str = "reference") -> pd.DataFrame:
     """A DataFrame: rows (metric, source), columns = labels of ``by`` values.
 
     When several runs share a column only through different ``irregularity_seed`` values (a
@@ -127,7 +132,7 @@ def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | No
         data.append(ours)
         if reference and m in reference:
             ref = [_match(lab, reference[m]) for lab in labels]
-            index.append((m, "reference"))
+            index.append((m, reference_label))
             data.append([math.nan if v is None else v for v in ref])
             index.append((m, "deviation %"))
             data.append([math.nan if v is None else 100.0 * (o / v - 1.0) for o, v in zip(ours, ref)])
