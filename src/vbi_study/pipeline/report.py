@@ -101,6 +101,8 @@ def _head(column: str, lookup=None) -> str:
 
 
 def _cell(v) -> str:
+    if v is None:
+        return "<td>—</td>"
     if isinstance(v, bool):
         return f"<td>{v}</td>"
     if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
@@ -179,7 +181,7 @@ def build_report(result, max_rows: int = 5000) -> str:
     if desc:
         P.append(f"<p>{_e(desc)}</p>")
     n_fail = int((df["status"] != "ok").sum())
-    P.append(f"<p>{len(ok)} runs ok, <span class=\"{'fail' if n_fail else ''}\">{n_fail} failed</span>, "
+    P.append(f"<p>{len(ok)} of {len(df)} runs ok, <span class=\"{'fail' if n_fail else ''}\">{n_fail} failed</span>, "
              f"grid: {_e(', '.join(manifest.get('grid_keys', [])) or 'none')}.</p>")
 
     # provenance
