@@ -211,3 +211,26 @@ def test_report_renders_sorts_and_filters(browser, report, tmp_path):
     assert img.shape[:2] == (round(size["height"]), round(size["width"])) and img.shape[0] > 900 and img[..., :3].std() > 0.05
     print(f"screenshot: {png}")
     assert browser.errors() == []
+
+
+def test_reproduce_report_step_writes_the_report(tmp_path):
+    from vbi_study.pipeline.reproduce import reproduce
+
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "pipeline").mkdir()
+    (tmp_path / "studies" / "s.yaml").write_text(textwrap.dedent("""
+        name: s
+        vehicle: {preset: lou-zeng-2007}
+        bridge: {preset: lou-zeng-2007}
+        speed: 27.78
+        solver: {dt: 0.005, modes: 1}
+        grid:
+          speed: [20.0, 25.0]
+        """))
+    (tmp_path / "pipeline" / "p.yaml").write_text(
+        "steps:\n  - run: studies/s.yaml\n  - report: {result: s, output: reports/s.html}\n")
+    log = list(reproduce(tmp_path / "pipeline" / "p.yaml", tmp_path / "results", jobs=1))
+    assert log[-1] == f"report -> {tmp_path / 'results' / 'reports' / 's.html'}"
+    text = (tmp_path / "results" / "reports" / "s.html").read_text()
+    runs = text.split('id="runs"', 1)[1].split("</table>", 1)[0]
+    assert runs.count("<tr>") == 1 + 2 and '<th data-col="speed" ' in runs  # header + the two runs
