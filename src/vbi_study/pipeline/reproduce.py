@@ -12,7 +12,7 @@ from ..response import METRICS
 from .runner import run_study
 from .store import atomic_write_bytes
 from .study import load_study
-from .tables import build_table, load_summary, read_reference, render
+from .tables import build_table, load_summary, read_reference, reference_label, render
 
 
 def _steps(pipeline_file):
@@ -40,11 +40,17 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
         if kind == "run":
             study = load_study(base / arg)
             res = run_study(study, out=out, jobs=jobs, progress=False)
-            yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored"
+            from .columns import warning_counts
+            from .store import Store
+
+            stored = Store(out / study.name).read_summary(columns=["status", "warnings"])
+            warned = "".join(f", {n} with {kind}" for kind, (n, _) in
+                             warning_counts(stored[stored["status"] == "ok"] if not stored.empty else stored).items())
+            yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored{warned}"
         elif kind == "table":
             df = load_summary(out / arg["result"])
             ref = read_reference(arg["reference"]) if arg.get("reference") else None
-            t = build_table(df, arg["by"], reference=ref)
+            t = build_table(df, arg["by"], reference=ref, reference_label=reference_label(arg.get("reference")))
             tables[arg["result"]] = t
             stem = out / arg["output"]
             atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
@@ -89,6 +95,11 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             text = design_report(checks, arg)
             atomic_write_bytes(out / arg["output"], text.encode())
             yield f"design report -> {out / arg['output']}"
+        elif kind == "report":
+            from .report import write_report
+
+            path = write_report(out / arg["result"], out / arg["output"])
+            yield f"report -> {path}"
         elif kind == "comparison":
             text = comparison_report(tables)
             atomic_write_bytes(out / arg["output"], text.encode())

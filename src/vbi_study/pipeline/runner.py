@@ -63,7 +63,7 @@ def run_one(run_id: str, case: dict, histories: bool):
         row.update(run_flags(peaks))
         row["status"] = "ok"
         row["error"] = ""
-        row["warnings"] = "; ".join(dict.fromkeys(str(w.message) for w in caught))
+        row["warnings"] = "; ".join(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
         row["n_steps"] = len(resp.t) - 1
         if histories:
             import pyarrow as pa
@@ -142,7 +142,7 @@ def run_peaks_batch(items):
                     warnings.simplefilter("always", ResolutionWarning)
                     _check_resolution(bridge, s, speed, irr)
                 runs.append((bridge, speed, acc, irr, dt, approach))
-                ok.append((rid, [str(w.message) for w in caught]))
+                ok.append((rid, [f"{w.category.__name__}: {w.message}" for w in caught]))
             except Exception as exc:
                 out.append(_failed(rid, exc))
         if not runs:
@@ -160,7 +160,7 @@ def run_peaks_batch(items):
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", ModelValidityWarning)
                 warn_contact_loss(values["contact_force_min"])
-            warn = "; ".join(dict.fromkeys(warn + [str(w.message) for w in caught]))
+            warn = "; ".join(dict.fromkeys(warn + [f"{w.category.__name__}: {w.message}" for w in caught]))
             row = {"run_id": rid, **values, **run_flags(values), "status": "ok", "error": "",
                    "warnings": warn, "n_steps": int(timing.nsteps), "elapsed_s": each}
             out.append((row, None))
@@ -218,7 +218,7 @@ class Outcome:
 def _progress(total, enabled):
     from tqdm import tqdm
 
-    return tqdm(total=total, disable=not enabled, file=sys.stderr, unit="run", mininterval=0.5,
+    return tqdm(total=total, disable=not enabled or not total, file=sys.stderr, unit="run", mininterval=0.5,
                 dynamic_ncols=True, smoothing=0.1)
 
 

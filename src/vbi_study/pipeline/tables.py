@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..response import METRIC_UNITS, METRICS
+from ..response import METRICS
+from .columns import unit
 from .store import Store
 
 FORMATS = ("text", "markdown", "csv", "latex")
@@ -21,9 +22,16 @@ def load_summary(study_dir, where: dict | None = None) -> pd.DataFrame:
     df = store.read_summary()
     if df.empty:
         raise ValueError(f"{study_dir}: no stored results (run the study first)")
+    return filter_rows(df, where)
+
+
+def filter_rows(df: pd.DataFrame, where: dict | None) -> pd.DataFrame:
+    """Rows whose columns equal the given values (``{column or dotted key: value}``); numbers
+    compare to 1e-12 relative, anything else as text."""
+    from .columns import resolve
+
     for k, v in (where or {}).items():
-        if k not in df.columns:
-            raise ValueError(f"--where: no column {k!r}")
+        k = resolve(k, df.columns, "--where")
         col = df[k]
         try:
             df = df[(col.astype(float) - float(v)).abs() <= 1e-12 * max(1.0, abs(float(v)))]
@@ -72,8 +80,13 @@ def _match(label: str, ref_cols: dict):
     return None
 
 
+def reference_label(name: str | None) -> str:
+    """Row label of a reference table: ``paper`` for the paper's printed tables."""
+    return "paper" if name and Path(str(name)).stem.startswith("paper-table") else "reference"
+
+
 def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | None = None,
-                percentiles=(5, 50, 95)) -> pd.DataFrame:
+                percentiles=(5, 50, 95), reference_label: str = "reference") -> pd.DataFrame:
     """A DataFrame: rows (metric, source), columns = labels of ``by`` values.
 
     When several runs share a column only through different ``irregularity_seed`` values (a
@@ -119,7 +132,7 @@ def build_table(df: pd.DataFrame, by: str, metrics=METRICS, reference: dict | No
         data.append(ours)
         if reference and m in reference:
             ref = [_match(lab, reference[m]) for lab in labels]
-            index.append((m, "reference"))
+            index.append((m, reference_label))
             data.append([math.nan if v is None else v for v in ref])
             index.append((m, "deviation %"))
             data.append([math.nan if v is None else 100.0 * (o / v - 1.0) for o, v in zip(ours, ref)])
@@ -141,10 +154,10 @@ def render(table: pd.DataFrame, fmt: str = "text", by: str = "") -> str:
     head = ["metric", "unit", "source"] + [f"{by}={c}" if by else str(c) for c in table.columns]
     body = []
     for (m, src), vals in table.iterrows():
-        body.append([m, METRIC_UNITS.get(m, ""), src] + [_fmt(v, src) for v in vals])
+        body.append([m, unit(m), src] + [_fmt(v, src) for v in vals])
     if fmt == "csv":
         raw = [["metric", "unit", "source"] + list(table.columns)]
-        raw += [[m, METRIC_UNITS.get(m, ""), src] + [repr(float(v)) for v in vals] for (m, src), vals in table.iterrows()]
+        raw += [[m, unit(m), src] + [repr(float(v)) for v in vals] for (m, src), vals in table.iterrows()]
         return "\n".join(",".join(r) for r in raw) + "\n"
     if fmt == "markdown":
         lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * len(table.columns)) + "|"]
