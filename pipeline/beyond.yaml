@@ -1,6 +1,7 @@
 # Worked studies beyond the paper (run: vbi-study reproduce --pipeline pipeline/beyond.yaml).
-# HSLM-A1..A10 speed sweeps over 15 m and 20 m decks with EN 1991-2 checks, and a 20-car
-# freight train on FRA class 4 and 6 random track (Monte Carlo, 10 profiles per point).
+# HSLM-A1..A10 speed sweeps over a 15 m and a 20 m deck inside the EN 1991-2 Figure 6.10 band
+# (one fails, one passes) with EN 1991-2 checks, and a 20-car freight train on FRA class 4 and 6
+# random track (Monte Carlo, 10 profiles per point).
 steps:
   - run: studies/hslm-a-15m.yaml
   - run: studies/hslm-a-20m.yaml
@@ -9,17 +10,22 @@ steps:
   - check: {result: hslm-a-20m, output: tables/hslm-a-20m-check}
   - check: {result: freight-train-fra, output: tables/freight-train-fra-check}
   - stats-table: {result: freight-train-fra, by: speed, where: {irregularity_class: 4}, output: tables/freight-train-fra4,
-                  metrics: [bridge_mid_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all, contact_force_min, contact_force_max]}
+                  metrics: [deck_acc_max, bridge_mid_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all,
+                            contact_force_min, contact_force_max, unloading_ratio_max]}
   - stats-table: {result: freight-train-fra, by: speed, where: {irregularity_class: 6}, output: tables/freight-train-fra6,
-                  metrics: [bridge_mid_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all, contact_force_min, contact_force_max]}
+                  metrics: [deck_acc_max, bridge_mid_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all,
+                            contact_force_min, contact_force_max, unloading_ratio_max]}
   - envelope: {result: hslm-a-15m, output: figures/hslm-a-15m-envelopes.png,
-               metrics: [bridge_mid_acc_max, bridge_mid_disp_max, daf_disp]}
+               metrics: [deck_acc_max, bridge_mid_disp_max, daf_disp]}
   - envelope: {result: hslm-a-20m, output: figures/hslm-a-20m-envelopes.png,
-               metrics: [bridge_mid_acc_max, bridge_mid_disp_max, daf_disp]}
+               metrics: [deck_acc_max, bridge_mid_disp_max, daf_disp]}
   - envelope: {result: freight-train-fra, output: figures/freight-train-fra-envelopes.png,
-               metrics: [bridge_mid_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all, contact_force_min]}
-  - critical: {study: studies/hslm-a-15m.yaml, metric: bridge_mid_acc_max, output: figures/hslm-a-15m-critical.png,
+               metrics: [deck_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all, unloading_ratio_max]}
+  - critical: {study: studies/hslm-a-15m.yaml, metric: deck_acc_max, output: figures/hslm-a-15m-critical.png,
                channels: [bridge_mid_disp, bridge_mid_acc, bridge_mid_moment]}
   - critical: {study: studies/freight-train-fra.yaml, metric: car_acc_max_all, output: figures/freight-train-fra-critical.png,
                channels: [bridge_mid_disp, bridge_mid_acc, car_acc, contact_force_w1]}
   - design-report: {output: design-check.md}
+  - report: {result: hslm-a-15m, output: reports/hslm-a-15m.html}
+  - report: {result: hslm-a-20m, output: reports/hslm-a-20m.html}
+  - report: {result: freight-train-fra, output: reports/freight-train-fra.html}

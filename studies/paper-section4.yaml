@@ -5,5 +5,5 @@ name: paper-section4
 vehicle: {preset: lou-zeng-2007-section4}
 bridge: {preset: lou-zeng-2007-section4}
 speed: 27.78
-solver: {method: wilson-theta, theta: 1.4, dt: 0.005, modes: 1}
+solver: {method: wilson-theta, theta: 1.4, dt: 0.005, modes: 1, tail: 0.0}   # the crossing only, as Figs. 3-6
 histories: true

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bridge import Bridge, check_section
+from .metrics import METRIC_INFO
 from .static import static_midspan_peaks
 
 #: Names of the standard peak metrics (the summary contract of the pipeline).
@@ -54,15 +55,8 @@ FLAGS = ("contact_loss",)
 KERNEL_PEAKS = METRICS + ("contact_force_min", "contact_force_max", "car_acc_max_all",
                           "deck_disp_max", "deck_acc_max", "deck_acc_at", "unloading_ratio_max")
 
-#: Units of the metrics.
-METRIC_UNITS = {
-    "car_disp_max": "m", "car_acc_max": "m/s2", "contact_force_w1_min": "N",
-    "contact_force_w1_max": "N", "bridge_mid_disp_max": "m", "bridge_mid_acc_max": "m/s2",
-    "bridge_mid_moment_max": "N*m", "contact_force_min": "N", "contact_force_max": "N",
-    "car_acc_max_all": "m/s2", "bridge_mid_disp_static": "m", "bridge_mid_moment_static": "N*m",
-    "daf_disp": "-", "daf_moment": "-", "deck_disp_max": "m", "deck_acc_max": "m/s2",
-    "deck_acc_at": "m", "unloading_ratio_max": "-", "contact_loss": "bool",
-}
+#: Units of the metrics (from the one table, :data:`vbi_study.metrics.METRIC_INFO`).
+METRIC_UNITS = {m: METRIC_INFO[m][0] for m in ALL_METRICS + FLAGS}
 
 
 def derived_metrics(out: dict) -> dict:

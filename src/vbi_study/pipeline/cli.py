@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from ..design import DEFAULT_STATISTIC, STATISTICS, statistic
+
 from .. import __version__
 from .columns import split_warnings, warning_counts
 
@@ -264,9 +266,12 @@ def table(result, by, fmt, reference, where, metrics, percentiles):
 @click.option("--col", "col", default=None, help="Column giving each of its values a column of panels.")
 @click.option("--row", "row", default=None, help="Column giving each of its values a row of panels.")
 @click.option("--envelope", is_flag=True, help="Metric envelopes against speed with limits and resonances.")
+@click.option("--stat", default=DEFAULT_STATISTIC, show_default=True,
+              help="With --envelope on a Monte-Carlo study: statistic across the seeds at each speed "
+                   f"({', '.join(STATISTICS)} or any pNN), as `check --stat`.")
 @click.option("--output", "-o", default=None, type=click.Path(dir_okay=False),
               help="PNG file [default: inside RESULT].")
-def plot(result, run_id, channels, x, y, where, hue, style, col, row, envelope, output):
+def plot(result, run_id, channels, x, y, where, hue, style, col, row, envelope, stat, output):
     """Draw time histories (paper Figs 3-6), metric curves or speed envelopes from stored results.
 
     With --x, every combination of the grid axes not mapped to --hue, --style, --col or --row
@@ -279,7 +284,8 @@ def plot(result, run_id, channels, x, y, where, hue, style, col, row, envelope, 
             metrics = _metric_list(y or plots.ENVELOPE_METRICS_TEXT, "--y")
             if where or hue or style or col or row:
                 _fail("--envelope takes none of --where, --hue, --style, --col, --row")
-            path = plots.envelopes(result, metrics, output)
+            statistic([0.0], stat)  # an unknown --stat fails here, in one line
+            path = plots.envelopes(result, metrics, output, stat=stat)
         elif x:
             metrics = _metric_list(y or "bridge_mid_disp_max", "--y")
             path = plots.metric_curves(result, x, metrics, hue, output, where=_where(where), style=style,
@@ -312,22 +318,35 @@ def report(result, output, max_rows):
 @click.argument("result", type=click.Path(file_okay=False))
 @click.option("--format", "fmt", type=click.Choice(["markdown", "csv"]), default="markdown", help="Output format.")
 @click.option("--where", multiple=True, help="KEY=VALUE filter on the summary (repeatable).")
-def check(result, fmt, where):
+@click.option("--stat", default=DEFAULT_STATISTIC, show_default=True,
+              help=f"Monte-Carlo studies: statistic across the seeds at each speed ({', '.join(STATISTICS)} "
+                   "or any pNN) before the envelope over speed; printed in the 'statistic' column.")
+@click.option("--no-fail", is_flag=True, help="Report only: exit 0 even when a row fails.")
+def check(result, fmt, where, stat, no_fail):
     """Design-check summary of a stored speed sweep: envelope over speed against EN 1991-2 limits.
 
-    Deck acceleration against 3.5 m/s2 (ballasted) or 5 m/s2 (direct fastened, bridge.track),
-    car-body acceleration against the comfort levels, dynamic amplification, predicted
-    resonance speeds v = n0 d / i.  Check the figures against the standard before design use."""
+    Deck acceleration (deck_acc_max: every deck section, during the passage and the
+    free-vibration tail) against 3.5 m/s2 (ballasted) or 5 m/s2 (direct fastened,
+    bridge.track); car-body acceleration (with the EN 1990 comfort level for passenger cars);
+    wheel unloading and contact loss; dynamic amplification; n0 against the EN 1991-2
+    Figure 6.10 band; predicted resonance speeds v = n0 d / i.  Exits 1 when any row FAILs
+    (deck acceleration over the limit, or a wheel lost contact) unless --no-fail.  Check the
+    figures against the standard before design use."""
     from .store import Store
-    from .sweeps import design_check, render_check
+    from .sweeps import check_failed, design_check, render_check
     from .tables import load_summary
 
     try:
+        statistic([0.0], stat)
         df = load_summary(result, _where(where))
         manifest = Store(Path(result)).read_manifest()
-        click.echo(render_check(design_check(df, manifest, manifest.get("base_case", {})), fmt), nl=False)
+        table = design_check(df, manifest, manifest.get("base_case", {}), stat=stat)
+        click.echo(render_check(table, fmt), nl=False)
     except ValueError as exc:
         _fail(str(exc))
+    if check_failed(table) and not no_fail:
+        click.echo(f"vbi-study: {int((table['result'] == 'FAIL').sum())} of {len(table)} rows FAIL", err=True)
+        sys.exit(1)
 
 
 @main.command(short_help="Regenerate results/ from the declared pipeline steps.")
@@ -338,12 +357,13 @@ def check(result, fmt, where):
 @click.option("--jobs", "-j", default=-1, help="Worker processes for the studies (-1: all cores).")
 def reproduce(pipeline_file, out, jobs):
     """Regenerate results/ (tables, figures, comparison and HTML reports) from studies/."""
+    from .study import StudyError
     from .reproduce import reproduce as run_pipeline
 
     try:
         for line in run_pipeline(pipeline_file, out, jobs=jobs):
             _info(line)
-    except ValueError as exc:
+    except (ValueError, StudyError) as exc:
         _fail(str(exc))
 
 

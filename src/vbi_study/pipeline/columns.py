@@ -40,6 +40,8 @@ PARAMETERS = {
     "vehicle.train": ("string", "", "—", "hslm-a: the universal train `A1` … `A10` (EN 1991-2 Annex E)"),
     "vehicle.path": ("string", "", "—", "csv: file with columns `offset` [m] and `load` [N]"),
     "vehicle.count": ("integer", "", "1", "train of `count` paper cars (with `kind: train`, no `cars`)"),
+    "vehicle.service": ("string", "", "freight", "freight car: `freight` or `passenger`; EN 1990 comfort "
+                                                "grades are shown for passenger cars only"),
     "bridge.preset": ("string", "", "—", "`lou-zeng-2007` (paper) or `lou-zeng-2007-section4`"),
     "bridge.span": ("number", "m", "required", "span length L of the simply supported beam"),
     "bridge.E": ("number", "Pa", "required", "Young's modulus"),
@@ -53,15 +55,18 @@ PARAMETERS = {
     "bridge.track": ("string", "", "ballasted", "`ballasted` (deck-acceleration limit 3.5 m/s²) or "
                                                  "`direct-fastened` (5 m/s²)"),
     "bridge.additional_damping": ("bool", "", "false", "add the EN 1991-2 additional damping Δζ of short spans"),
-    "bridge.damping_model": ("string", "", "rayleigh", "`rayleigh`: Eq. 51 on modes 1–2 (over-damps higher "
-                                                       "modes, ζ5 ≈ 5ζ); `modal`: the same ζ on every mode"),
-    "bridge.sections": ("integer", "", "enough for the modes used", "number of equally spaced deck sections "
-                                                                    "where bridge peaks are taken (midspan always one)"),
+    "bridge.damping_model": ("string", "", "modal with `damping`, else rayleigh",
+                             "`rayleigh`: Eq. 51 fitted on modes 1–2 (over-damps higher modes: ζ3 = 1.9ζ, "
+                             "ζ5 = 5.0ζ on a simply supported beam); `modal`: the same ζ on every mode"),
+    "bridge.sections": ("integer", "", "4 n + 1", "odd number of equally spaced deck sections x_i = i L/(S+1) "
+                                                  "where the deck_* peaks are taken (the midspan is one)"),
     "speed": ("number", "m/s", "required", "vehicle speed at t = 0"),
     "acceleration": ("number", "m/s2", "0", "constant acceleration of the vehicle"),
-    "approach": ("number", "m", "chosen from the vehicle", "rigid track before the bridge on which the vehicle "
-                                                           "starts in static equilibrium (the start-up transient "
-                                                           "decays before the bridge)"),
+    "approach": ("number-or-auto", "m", "auto", "rigid track before the bridge on which the vehicle starts in "
+                                               "static equilibrium on the profile; `auto`: v ln(100) / min(ζω) of "
+                                               "the cars' suspension modes (the start-up transient decays to 1 % "
+                                               "before the bridge); integrated only where the profile is non-zero "
+                                               "before the bridge"),
     "irregularity.kind": ("string", "", "smooth", "`smooth`, `cosine-dip`, `random` or `profile-csv`"),
     "irregularity.depth": ("number", "m", "required (cosine-dip)", "dip depth (downward positive)"),
     "irregularity.length": ("number", "m", "required (cosine-dip)", "dip length"),
@@ -69,7 +74,7 @@ PARAMETERS = {
     "irregularity.spectrum": ("string", "", "required (random)", "`fra`, `german-low` or `german-high`"),
     "irregularity.class": ("integer", "", "required (fra)", "FRA track class 1 … 6"),
     "irregularity.band": ("list", "m", "the spectrum's range", "[shortest, longest] wavelength"),
-    "irregularity.components": ("integer", "", "1000", "harmonic components of the random profile"),
+    "irregularity.components": ("integer", "", "2000", "harmonic components of the random profile"),
     "irregularity.seed": ("integer", "", "0", "random seed (the first of `seeds` profiles)"),
     "irregularity.path": ("string", "", "required (profile-csv)", "profile-csv: file with columns `x` [m] "
                                                                   "and `r` [m] (r downward positive)"),
@@ -79,7 +84,8 @@ PARAMETERS = {
     "solver.gamma": ("number", "-", "0.5", "Newmark γ"),
     "solver.dt": ("number", "s", "0.005", "time step (the paper's); printed when not given"),
     "solver.modes": ("integer", "", "1", "beam modes n; printed when not given"),
-    "solver.tail": ("number", "s", "see docs/model.md", "free-vibration time after the last axle leaves"),
+    "solver.tail": ("number-or-auto", "s", "auto", "free-vibration time after the last axle leaves, covered "
+                                                   "by the deck_* peaks; `auto`: 3 periods of the first mode"),
     "gravity": ("number", "m/s2", "9.81", "gravitational acceleration"),
     "histories": ("bool", "", "false", "store time histories (`histories.parquet`)"),
     "seeds": ("integer", "", "1", "random profiles per grid point (Monte Carlo; needs `irregularity.kind: random`)"),
@@ -106,16 +112,23 @@ RUN_COLUMNS = {
 #: Columns of the design-check table (``sweeps.design_check``), one row per sweep curve.
 CHECK_COLUMNS = {
     "track": ("", "ballasted or direct-fastened (sets the deck-acceleration limit)"),
-    "deck_acc_max": ("m/s2", "largest deck acceleration of the curve, over speed"),
+    "statistic": ("", "Monte-Carlo studies: the statistic taken across seeds at each speed (check --stat)"),
+    "deck_acc_max": ("m/s2", "largest deck acceleration of the curve (every section, passage and tail), over speed"),
     "at_speed": ("m/s", "speed of deck_acc_max"),
+    "at_x": ("m", "deck section of deck_acc_max"),
+    "bridge_mid_acc_max": ("m/s2", "largest midspan acceleration during the passage, over speed"),
     "deck_acc_limit": ("m/s2", "EN 1991-2 deck-acceleration limit for the track"),
     "deck_acc_margin": ("m/s2", "limit minus peak (negative: the limit is exceeded)"),
     "deck_acc_pass": ("", "pass or FAIL against the limit"),
     "car_acc_max": ("m/s2", "largest car-body acceleration of any car, over speed"),
-    "comfort": ("", "EN 1990 A2 comfort level of car_acc_max"),
+    "comfort": ("", "EN 1990 A2 comfort level of car_acc_max (passenger cars only)"),
+    "unloading_ratio_max": ("-", "largest wheel unloading ratio (Q0 - Q)/Q0, over speed (no limit applied)"),
+    "contact_loss": ("", "yes when some wheel's contact force went below zero (model no longer valid)"),
     "daf_disp_max": ("-", "largest dynamic amplification of the midspan deflection, over speed"),
     "n0_hz": ("Hz", "first natural frequency of the deck"),
+    "n0_in_band": ("", "n0 inside the EN 1991-2 Figure 6.10 band for the span (yes/no)"),
     "resonance_speeds": ("m/s", "predicted resonance speeds v = n0 d / i inside the swept range"),
+    "result": ("", "FAIL when the deck acceleration exceeds its limit or a wheel lost contact"),
 }
 
 _BY_COLUMN = {k.replace(".", "_"): k for k in PARAMETERS}

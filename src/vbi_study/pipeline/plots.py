@@ -177,14 +177,19 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
     return _save(fig, output or Path(result) / f"curves-{x}.png", layout=True)
 
 
-ENVELOPE_METRICS_TEXT = "bridge_mid_disp_max,bridge_mid_acc_max,bridge_mid_moment_max,daf_disp,car_acc_max_all"
+ENVELOPE_METRICS_TEXT = "deck_acc_max,bridge_mid_disp_max,bridge_mid_moment_max,daf_disp,car_acc_max_all"
 
 
-def envelopes(result, metrics, output=None, title=None):
-    """Each metric against speed, one curve per sweep (grid columns other than speed and seed;
-    across seeds the mean), with the EN 1990 limit lines and predicted resonance speeds."""
+def envelopes(result, metrics, output=None, title=None, stat=None):
+    """Each metric against speed, one curve per sweep (grid columns other than speed and seed),
+    with the EN 1990 limit lines and predicted resonance speeds.  Monte-Carlo studies plot the
+    statistic ``stat`` across the seeds at each speed (default
+    :data:`vbi_study.design.DEFAULT_STATISTIC`, the same as ``vbi-study check``), named in the
+    title."""
     from .. import design
-    from .sweeps import _groups, first_frequency, group_columns, regular_spacing, _vehicle_from_row
+    from .sweeps import _groups, across_seeds, first_frequency, group_columns, regular_spacing, _vehicle_from_row
+
+    stat = stat or design.DEFAULT_STATISTIC
 
     store = Store(Path(result))
     df = store.read_summary()
@@ -203,7 +208,7 @@ def envelopes(result, metrics, output=None, title=None):
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ci, (key, raw) in enumerate(curves):
         first = raw.iloc[0]
-        g = raw.groupby("speed", as_index=False).mean(numeric_only=True).sort_values("speed")
+        g = across_seeds(raw, stat, metrics)
         label = ", ".join(f"{c}={k}" for c, k in zip(cols, key)) or None
         color = colors[ci % len(colors)]
         vehicle = _vehicle_from_row(first, manifest.get("base_case", {}))
@@ -218,7 +223,7 @@ def envelopes(result, metrics, output=None, title=None):
             for v in marks:
                 ax.axvline(v, color=color, ls=":", lw=0.8)
     for ax, m in zip(axes, metrics):
-        if m == "bridge_mid_acc_max":
+        if m in ("bridge_mid_acc_max", "deck_acc_max"):
             for track, lim in design.DECK_ACCELERATION_LIMIT.items():
                 ax.axhline(lim, color="r", ls="--", lw=0.9)
                 ax.annotate(f"{lim} m/s² ({track})", (0.01, lim), xycoords=("axes fraction", "data"),
@@ -233,5 +238,7 @@ def envelopes(result, metrics, output=None, title=None):
     if len(curves) > 1:
         axes[0].legend(fontsize=6, ncol=3)
     axes[-1].set_xlabel("speed [m/s] (dotted: predicted resonance speeds v = n0 d / i)")
-    fig.suptitle(title or f"{Path(result).name}: envelopes against speed", fontsize=9)
+    seeds = "irregularity_seed" in df and df["irregularity_seed"].nunique() > 1
+    what = f" ({stat} across {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
+    fig.suptitle((title or f"{Path(result).name}: envelopes against speed") + what, fontsize=9)
     return _save(fig, output or Path(result) / "envelopes.png", dpi=100)

@@ -51,7 +51,6 @@ SCHEMA = {
     "speed": NUMBER,
     "approach": "number-or-auto",
     "acceleration": NUMBER,
-    "approach": NUMBER,
     "irregularity": {"kind": STRING, "depth": NUMBER, "length": NUMBER, "position": NUMBER,
                      "spectrum": STRING, "class": INTEGER, "band": LIST, "components": INTEGER,
                      "seed": INTEGER, "path": STRING},
