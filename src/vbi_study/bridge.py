@@ -38,7 +38,7 @@ class Bridge:
         ``"rayleigh"`` (default, the paper's Eq. 51): ``C = alpha M + beta K`` fitted to ``zeta`` on
         the beam's first two circular frequencies whatever the number of modes used, so mode ``j``
         receives ``zeta_j = alpha / (2 omega_j) + beta omega_j / 2`` (on a simply supported beam
-        ``zeta_3 = 1.9 zeta``, ``zeta_5 = 5.0 zeta``: the higher modes are over-damped).
+        ``zeta_j = zeta (4 / j^2 + j^2) / 5``: ``zeta_3 = 1.89 zeta``, ``zeta_5 = 5.03 zeta``: the higher modes are over-damped).
         ``"modal"``: the same ``zeta`` on every mode, ``c_j = 2 zeta m_j omega_j`` (what an EN 1991-2
         Table 6.6 check assumes).
     damping_constant : float

@@ -56,8 +56,8 @@ PARAMETERS = {
                                                  "`direct-fastened` (5 m/s²)"),
     "bridge.additional_damping": ("bool", "", "false", "add the EN 1991-2 additional damping Δζ of short spans"),
     "bridge.damping_model": ("string", "", "modal with `damping`, else rayleigh",
-                             "`rayleigh`: Eq. 51 fitted on modes 1–2 (over-damps higher modes: ζ3 = 1.9ζ, "
-                             "ζ5 = 5.0ζ on a simply supported beam); `modal`: the same ζ on every mode"),
+                             "`rayleigh`: Eq. 51 fitted on modes 1–2 (over-damps higher modes: ζ3 = 1.89ζ, "
+                             "ζ5 = 5.03ζ on a simply supported beam); `modal`: the same ζ on every mode"),
     "bridge.sections": ("integer", "", "4 n + 1", "odd number of equally spaced deck sections x_i = i L/(S+1) "
                                                   "where the deck_* peaks are taken (the midspan is one)"),
     "speed": ("number", "m/s", "required", "vehicle speed at t = 0"),
