@@ -29,18 +29,22 @@ ASSUMPTIONS = """\
   `unloading_ratio_max` ≥ 1) the results past that instant are outside the model.
 - **Damping.** `bridge.damping_ratio` with the default `damping_model: rayleigh` is the Rayleigh
   damping of Eq. 51 fitted to the first two beam frequencies whatever the number of modes, so
-  higher modes are damped more (ζ5 ≈ 5ζ); `modal` gives every mode the same ζ. Without
+  higher modes are damped more (ζ_j = ζ (4/j² + j²)/5: ζ3 = 1.89ζ, ζ5 = 5.03ζ); `modal` gives
+  every mode the same ζ, and is the default with `damping: en1991-table-6.6`. Without
   `damping_ratio`, `damping` or a bridge preset the beam is **undamped** (`vbi-study run` says so).
-- **Where and when peaks are taken.** The paper's metrics (`bridge_mid_*`, car and contact-force
-  peaks) are taken at midspan over the crossing window, from the leading axle entering the span
-  (t = 0) to the last axle leaving it; `deck_*` cover all `bridge.sections` and the free-vibration
-  tail (`solver.tail`). Contact forces count only while the wheel is on the span.
-- **Start.** The vehicle starts in static equilibrium on rigid track, `approach` before the bridge
-  (see `docs/model.md` for the default and for how t = 0 is counted).
+- **Where and when peaks are taken.** `bridge_mid_*` at midspan from the leading axle entering
+  the span (t = 0) to the last axle leaving it (the paper's window); car-body metrics while that
+  car has an axle on the span; contact forces while that wheel is on the span; `deck_*` over all
+  `bridge.sections` from t = 0 to the end of the free-vibration tail (`solver.tail`, default three
+  periods of the first mode). The table in `docs/model.md` lists every metric's window.
+- **Start.** The vehicle starts `approach` metres before the bridge on rigid track carrying the
+  same profile, in static equilibrium on the profile under its wheels (suspension undeflected);
+  the default approach lets the start-up transient decay to 1 % first. Where the profile is zero
+  before the bridge the run starts at t = 0 from rest instead (identical results).
 - **Profile extent.** The irregularity acts at every wheel at every step, on the span and on the
   rigid track before and after it. A cosine dip is zero outside its length; a `profile-csv` is
-  zero outside its samples; a random profile is the exact sum of its components, or, when that
-  would be slow, a sampled copy on [−(vehicle length) − 5 m, span + 5 m] that is zero outside.
+  zero outside its samples; a random profile is the exact sum of its components along the whole
+  path (read by the kernel from a table within 1e-6 of its standard deviation).
 - **Defaults that change the physics** (damping, `solver.modes` = 1, `solver.dt` = 0.005 s) are
   printed once by `vbi-study run` and `vbi-study expand` when the study leaves them out.
 """
