@@ -62,11 +62,12 @@ def test_rayleigh_over_damps_higher_modes_as_the_docs_say():
 
 @pytest.mark.parametrize("v", [30.0, 62.0])
 def test_modal_damping_moving_force_against_closed_form(v):
-    """Three modes, zeta = 0.02 on each: peak midspan deflection and acceleration within 1e-4
-    (observed 2e-7 and 6e-6 at dt = 1e-4 s; the error is the integrator's, O(dt^2))."""
+    """Three modes, zeta = 0.02 on each: peak midspan deflection and acceleration within 1e-4.
+    At dt = 1e-4 s the acceleration deviates 3.0e-5 (30 m/s) and 8.6e-5 (62 m/s); at dt = 5e-5 s
+    (used) a quarter of that: the error is the integrator's, O(dt^2), and the peak sampling's."""
     zeta, modes = 0.02, 3
     br = Bridge(span=L, E=E, I=I, mass=M, damping_ratio=zeta, damping_model="modal")
-    r = simulate(force(v), br, v, solver=SolverSettings(method="newmark", dt=1e-4, modes=modes),
+    r = simulate(force(v), br, v, solver=SolverSettings(method="newmark", dt=5e-5, modes=modes),
                  check_resolution=False)
     y, a = moving_force_modal(v, [zeta] * modes, modes, r.t, np.array([L / 2]))
     w = r.window()
@@ -75,16 +76,16 @@ def test_modal_damping_moving_force_against_closed_form(v):
     assert abs(p["bridge_mid_acc_max"] / np.abs(a[w, 0]).max() - 1) < 1e-4
     # the same run with Rayleigh damping is measurably different (the test sees the model)
     ray = simulate(force(v), Bridge(span=L, E=E, I=I, mass=M, damping_ratio=zeta), v,
-                   solver=SolverSettings(method="newmark", dt=1e-4, modes=modes), check_resolution=False)
-    assert abs(ray.peaks()["bridge_mid_acc_max"] / p["bridge_mid_acc_max"] - 1) > 1e-3
+                   solver=SolverSettings(method="newmark", dt=5e-5, modes=modes), check_resolution=False)
+    assert abs(ray.peaks()["bridge_mid_acc_max"] / p["bridge_mid_acc_max"] - 1) > 0.02  # observed 4-5 %
 
 
 def test_deck_peak_off_midspan_and_in_the_tail():
     """One force at 90 m/s over three modes (5.2, 20.8, 46.8 Hz): modes 2 and 3 (zero and
     negative at midspan) put the largest deck acceleration 1.8 m off midspan, in the free
     vibration after the force left.  deck_acc_max is held to the closed-form modal solution's
-    maximum over the same sections and the whole window (1e-3; observed below 1e-4), and it
-    exceeds bridge_mid_acc_max (midspan, during the passage) by 37 %."""
+    maximum over the same sections and the whole window (5e-4; observed 4.9e-5), and it exceeds
+    bridge_mid_acc_max (midspan, during the passage): 0.555 against 0.406 m/s2, +37 %."""
     modes, zeta = 3, 0.01
     br = Bridge(span=L, E=E, I=I, mass=M, damping_ratio=zeta, damping_model="modal")
     v = 90.0
@@ -96,13 +97,13 @@ def test_deck_peak_off_midspan_and_in_the_tail():
     y, a = moving_force_modal(v, [zeta] * modes, modes, r.t, x)
     after = r.t >= 0
     k, i = np.unravel_index(np.argmax(np.abs(a[after])), a[after].shape)
-    assert abs(p["deck_acc_max"] / np.abs(a).max() - 1) < 1e-3
-    assert abs(p["deck_disp_max"] / y.max() - 1) < 1e-3
+    assert abs(p["deck_acc_max"] / np.abs(a).max() - 1) < 5e-4
+    assert abs(p["deck_disp_max"] / y.max() - 1) < 5e-4  # observed 2e-8
     assert p["deck_acc_at"] == pytest.approx(x[i]) and abs(p["deck_acc_at"] - L / 2) > 1.0
     assert p["deck_acc_max"] > 1.2 * p["bridge_mid_acc_max"], (p["deck_acc_max"], p["bridge_mid_acc_max"])
     assert r.t[k] > r.crossing_time  # the largest acceleration is free vibration after the force left
     # bridge_mid_* keep their meaning: midspan, during the passage
-    assert abs(p["bridge_mid_acc_max"] / np.abs(a[r.window(), 10]).max() - 1) < 1e-3
+    assert abs(p["bridge_mid_acc_max"] / np.abs(a[r.window(), 10]).max() - 1) < 5e-4  # observed 1.3e-5
 
 
 def test_default_sections_include_midspan_and_reject_even_counts():

@@ -68,4 +68,6 @@ def test_readme_pandas_tour_runs(tmp_path, monkeypatch):
     table1 = ns["table1"]
     assert list(table1.columns) == [1, 3, 5, 15]
     assert abs(table1.loc["bridge_mid_disp_max", 1] / 9.707e-4 - 1) < 0.01  # the paper's value
-    assert len(ns["h"]) == 217 and ns["ax"] is not None
+    # the crossing (20 m + 10 m of car at 27.78 m/s: 1.08 s) and the study's default tail of three
+    # first-mode periods (0.4212 s), at dt = 0.005 s: ceil(1.5011 / 0.005) steps + the initial state
+    assert len(ns["h"]) == 302 and ns["ax"] is not None

@@ -58,11 +58,13 @@ def test_hslm_study_with_table_6_6_damping_refinement_and_check(tmp_path):
         assert row["bridge_mid_acc_max"] == pytest.approx(direct["bridge_mid_acc_max"], rel=1e-9)
         assert row["daf_disp"] == pytest.approx(direct["daf_disp"], rel=1e-9)
     chk = invoke("check", tmp_path / "out" / "h")
-    assert chk.exit_code == 0
+    a1 = df[df["vehicle_train"] == "A1"]
+    worst = a1["deck_acc_max"].max()  # every section, passage and free-vibration tail
+    assert worst >= a1["bridge_mid_acc_max"].max()
+    failing = (df.groupby("vehicle_train")["deck_acc_max"].max() > 3.5).any()
+    assert chk.exit_code == (1 if failing else 0)
     lines = [line for line in chk.output.splitlines() if line.startswith("| A")]
     assert len(lines) == 2
-    a1 = df[df["vehicle_train"] == "A1"]
-    worst = a1["bridge_mid_acc_max"].max()
     assert f"{worst:.4g}" in lines[0] and ("FAIL" if worst > 3.5 else "pass") in lines[0]
     assert "54.0" in lines[0]  # predicted resonance n0 D / 2 for A1 (n0 = 6 Hz, D = 18 m)
 
