@@ -5,7 +5,18 @@ wheelsets) with the wheel–rail contact forces and the bogie–wheelset forces 
 multipliers, instead of the paper's energy method with the constraints eliminated.  At each
 right-hand-side evaluation one linear system gives all accelerations and multipliers; the
 state (yc, thetac, A and rates) is integrated by scipy's DOP853 at tight tolerance.
-Signs: downward and clockwise positive, as in the paper.  Smooth surface, constant speed.
+Signs: downward and clockwise positive, as in the paper.
+
+Surface and speed: each wheel rides on the beam plus a surface profile, ``w = y(x) + r(x)``
+(``profile.evaluate(x) -> (r, r', r'')``, downward positive, zero where no profile is given),
+and the car moves with ``x(t) = s0 + v0 t + a t^2 / 2`` (leading axle; ``a`` constant).  The
+wheel kinematics are differentiated here by the chain rule, written out once::
+
+    w   = y + r,         y = sum_j phi_j(x) A_j
+    w'  = sum_j (phi_j A_j' + v phi_j,x A_j) + v r_x
+    w'' = sum_j (phi_j A_j'' + 2 v phi_j,x A_j' + (v^2 phi_j,xx + a phi_j,x) A_j) + v^2 r_xx + a r_x
+
+with ``v = v0 + a t``.  Nothing here is shared with ``vbi_study`` (no matrices, no time grid).
 """
 
 from __future__ import annotations
@@ -14,7 +25,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 
-def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: int, g=9.81):
+def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: int, g=9.81,
+                         a: float = 0.0, profile=None, s0: float = 0.0, max_step: float = 0.002):
+    """Histories at ``t_eval`` [s] of the car crossing the beam (see the module docstring)."""
+    v0 = v
     mc, Jc, kv, cv = car["mc"], car["Jc"], car["kv"], car["cv"]
     mt, Jt, mw = car["mt"], car["Jt"], car["mw"]
     L1, L2, Lt = car["L1"], car["L2"], car["Lt"]
@@ -35,14 +49,23 @@ def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: in
     nu = 10 + n + 8
     iA, iR, iF = 10, 10 + n, 14 + n
 
+    def surface(x):
+        if profile is None:
+            return np.zeros_like(x), np.zeros_like(x), np.zeros_like(x)
+        return (np.asarray(z, dtype=float) for z in profile.evaluate(x))
+
     def kin(t, A, Ad):
-        x = v * t - offsets
+        v = v0 + a * t
+        x = s0 + v0 * t + 0.5 * a * t * t - offsets
         on = (x >= 0) & (x <= L)
         ph = np.where(on[:, None], np.sin(np.outer(x, kj)), 0.0)
         dph = np.where(on[:, None], kj * np.cos(np.outer(x, kj)), 0.0)
-        yw = ph @ A
-        ywd = ph @ Ad + v * dph @ A
-        bias = 2 * v * dph @ Ad - v * v * (ph * kj**2) @ A  # w'' = ph A'' + bias
+        ddph = -ph * kj**2
+        r, r1, r2 = surface(x)
+        yw = ph @ A + r
+        ywd = ph @ Ad + v * dph @ A + v * r1
+        # w'' = ph A'' + bias
+        bias = 2 * v * dph @ Ad + (v * v * ddph + a * dph) @ A + v * v * r2 + a * r1
         return ph, yw, ywd, bias
 
     def rhs(t, s):
@@ -101,7 +124,7 @@ def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: in
 
     y0 = np.zeros(4 + 2 * n)
     sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval,
-                    rtol=1e-11, atol=1e-14, max_step=0.002)
+                    rtol=1e-11, atol=1e-14, max_step=max_step)
     out = np.array([rhs(t, s) for t, s in zip(sol.t, sol.y.T)])
     A = sol.y[2:2 + n].T
     Add = out[:, iA:iA + n]
@@ -111,8 +134,43 @@ def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: in
         "car_disp": sol.y[0],
         "car_acc": out[:, 0],
         "contact_w1": out[:, iR],
-        "x_w1": v * sol.t - offsets[0],
+        "x_w1": s0 + v0 * sol.t + 0.5 * a * sol.t**2 - offsets[0],
         "bridge_mid_disp": A @ mid,
         "bridge_mid_acc": Add @ mid,
         "bridge_mid_moment": EI * (A @ (kj**2 * mid)),
     }
+
+
+class SineFourthBump:
+    """``r = depth sin^4(pi (x - start) / length)`` on ``[start, start + length]``, zero elsewhere
+    [m, downward positive]: r, r' and r'' are continuous everywhere (r'' = 0 at both ends), so
+    the reference integrator meets no kink.  ``sin^4 = 3/8 - cos(2 u)/2 + cos(4 u)/8``: its
+    shortest wavelength is ``length / 2``."""
+
+    def __init__(self, depth, length, start):
+        self.depth, self.length, self.start = float(depth), float(length), float(start)
+        self.shortest_wavelength = self.length / 2
+
+    def evaluate(self, x):
+        x = np.asarray(x, dtype=float)
+        k = np.pi / self.length
+        u = k * (x - self.start)
+        inside = (x >= self.start) & (x <= self.start + self.length)
+        s, c = np.sin(u), np.cos(u)
+        d = self.depth
+        r = np.where(inside, d * s**4, 0.0)
+        r1 = np.where(inside, 4 * d * k * s**3 * c, 0.0)
+        r2 = np.where(inside, 4 * d * k * k * (3 * s * s * c * c - s**4), 0.0)
+        return r, r1, r2
+
+
+class ProfileSum:
+    """The sum of several profiles (same duck-typed interface as ``vbi_study`` profiles)."""
+
+    def __init__(self, *parts):
+        self.parts = parts
+        self.shortest_wavelength = min(p.shortest_wavelength for p in parts)
+
+    def evaluate(self, x):
+        out = [p.evaluate(x) for p in self.parts]
+        return tuple(sum(o[i] for o in out) for i in range(3))

@@ -95,10 +95,16 @@ class ReferenceModel:
 
 def simulate_reference(vehicle, bridge, speed: float, *, acceleration: float = 0.0,
                        irregularity=None, solver: SolverSettings | None = None,
-                       gravity: float = GRAVITY) -> Response:
-    """Same contract as :func:`vbi_study.simulate`, by full assembly at every step."""
+                       gravity: float = GRAVITY, model: ReferenceModel | None = None) -> Response:
+    """Same contract as :func:`vbi_study.simulate`, by full assembly at every step.
+
+    ``model`` replaces the :class:`ReferenceModel` built from the other arguments (the tests pass
+    a copy with one term of Eq. 50/52 removed, to show that the independent check catches it);
+    it must describe the same vehicle, bridge, speed and modes.
+    """
     solver = solver or SolverSettings()
-    model = ReferenceModel(vehicle, bridge, solver.modes, speed, acceleration, irregularity, gravity)
+    if model is None:
+        model = ReferenceModel(vehicle, bridge, solver.modes, speed, acceleration, irregularity, gravity)
     vm = model.vm
     t_cross, nsteps = time_grid(vm.length, bridge, speed, acceleration, solver)
     dt = solver.dt
