@@ -65,10 +65,18 @@ def test_hash_normalises_numbers(tmp_path):
     a = load_study(write(tmp_path, "irregularity: {kind: cosine-dip, depth: 1.0e-3, length: 1}\n", fname="a.yaml"))
     b = load_study(write(tmp_path, "irregularity: {kind: cosine-dip, depth: 0.001, length: 1.0}\n", fname="b.yaml"))
     assert next(a.cases())[0] == next(b.cases())[0]
-    # preset expanded before hashing: overriding a preset value by its own value changes nothing
-    c = load_study(write(tmp_path, "irregularity: {kind: cosine-dip, depth: 0.001, length: 1.0}\n", fname="c.yaml"))
-    c.raw["vehicle"]["mc"] = 77000
-    assert run_id(dict(next(b.cases())[2])) == next(c.cases())[0]
+    # preset expanded before hashing: overriding a preset value by its own value (in the study's
+    # YAML text) changes nothing; overriding it by another value does
+    dip = "irregularity: {kind: cosine-dip, depth: 0.001, length: 1.0}\n"
+    same = BASE.replace("{{preset: lou-zeng-2007}}\nbridge", "{{preset: lou-zeng-2007, mc: 77000}}\nbridge", 1)
+    other = BASE.replace("{{preset: lou-zeng-2007}}\nbridge", "{{preset: lou-zeng-2007, mc: 78000}}\nbridge", 1)
+    assert same != BASE and other != BASE
+    (tmp_path / "c.yaml").write_text(same.format(name="s") + dip)
+    (tmp_path / "d.yaml").write_text(other.format(name="s") + dip)
+    c, d = load_study(tmp_path / "c.yaml"), load_study(tmp_path / "d.yaml")
+    assert next(c.cases())[2]["vehicle"]["mc"] == 77000
+    assert next(c.cases())[0] == next(b.cases())[0]
+    assert next(d.cases())[0] != next(b.cases())[0]
 
 
 def test_run_writes_summary_histories_and_provenance(tmp_path):
