@@ -8,7 +8,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 REPO = HERE.parent
 SHARED = REPO.parent / "shared" / "reference"
-# the printed tables are also vendored in the package (identical copies, see test_data.py)
+# the reference tables are also vendored in the package (identical copies: tests/test_data.py)
 PACKAGE_DATA = REPO / "src" / "vbi_study" / "data"
 
 

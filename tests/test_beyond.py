@@ -98,15 +98,46 @@ def test_table_6_6_and_additional_damping():
     assert damping_ratio_table_6_6(15.0, "prestressed") == pytest.approx(0.0135)
     assert damping_ratio_table_6_6(40.0, "steel") == pytest.approx(0.005)  # held at the 20 m value
     assert damping_ratio_table_6_6(10.0, "reinforced") == pytest.approx(0.022)
-    L_ = 10.0
-    expected = (0.0187 * L_ - 0.00064 * L_**2) / (1 - 0.0441 * L_ - 0.0044 * L_**2 + 0.000255 * L_**3) / 100
-    assert additional_damping(L_) == pytest.approx(expected)
+    # EN 1991-2 6.4.6.3.1 as quoted in shared/reference/eurocode-dynamics.md:
+    # d_zeta = (0.0187 L - 0.00064 L^2) / (1 - 0.0441 L - 0.0044 L^2 + 0.000255 L^3) [%], by hand:
+    #   L = 5:  (0.0935 - 0.016) / (1 - 0.2205 - 0.11 + 0.031875)  = 0.0775 / 0.701375 = 0.110497 %
+    #   L = 10: (0.187 - 0.064) / (1 - 0.441 - 0.44 + 0.255)       = 0.123 / 0.374     = 0.328877 %
+    #   L = 20: (0.374 - 0.256) / (1 - 0.882 - 1.76 + 2.04)         = 0.118 / 0.398     = 0.296482 %
+    assert additional_damping(5.0) == pytest.approx(0.110497e-2, rel=1e-5)
+    assert additional_damping(10.0) == pytest.approx(0.328877e-2, rel=1e-5)
+    assert additional_damping(20.0) == pytest.approx(0.296482e-2, rel=1e-5)
     assert additional_damping(30.0) == 0.0
     with pytest.raises(ValueError, match="bridge.type"):
         damping_ratio_table_6_6(10.0, "timber")
 
 
 FRA4 = TrackSpectrum("fra", 4)
+
+
+def test_spectrum_constants_against_hand_computed_values():
+    """Values of the PSDs computed by hand from the formulas and constants quoted in
+    shared/reference/eurocode-dynamics.md (FRA: S = k A_v Oc^2 / (O^2 (O^2 + Oc^2)), k = 0.25,
+    Oc = 0.8245 rad/m, A_v in cm^2 rad/m; German (ORE B176): S = A_v Oc^2 / ((O^2 + Or^2)(O^2 + Oc^2)),
+    Oc = 0.8246, Or = 0.0206 rad/m, A_v in m rad)."""
+    # FRA 4, O = 1 rad/m: 0.25 * 0.5376e-4 m^2 = 1.344e-5; Oc^2 = 0.67980025;
+    #   1.344e-5 * 0.67980025 / (1 * 1.67980025) = 9.1365154e-6 / 1.67980025 = 5.439049e-6
+    assert FRA4(1.0) == pytest.approx(5.439049e-6, rel=1e-6)
+    # FRA 6, O = 0.5: 0.25 * 0.0339e-4 * 0.67980025 / (0.25 * 0.92980025) = 2.478514e-6
+    assert TrackSpectrum("fra", 6)(0.5) == pytest.approx(2.478514e-6, rel=1e-6)
+    # German low, O = 1: 4.032e-7 * 0.67996516 / (1.00042436 * 1.67996516)
+    #   = 2.7416195e-7 / 1.6806781 = 1.631258e-7
+    assert TrackSpectrum("german-low")(1.0) == pytest.approx(1.631258e-7, rel=1e-6)
+    # German high, O = 0.1: 1.080e-6 * 0.67996516 / (0.01042436 * 0.68996516) = 1.021019e-4
+    assert TrackSpectrum("german-high")(0.1) == pytest.approx(1.021019e-4, rel=1e-6)
+
+
+def test_fra_variance_against_closed_form_integral():
+    """Oc^2 / (O^2 (O^2 + Oc^2)) = 1/O^2 - 1/(O^2 + Oc^2), so over [O1, O2]
+    var = k A_v [(1/O1 - 1/O2) - (atan(O2/Oc) - atan(O1/Oc)) / Oc].  FRA 4, band 1.524-50 m:
+    O1 = 2 pi / 50 = 0.1256637, O2 = 2 pi / 1.524 = 4.1228250; 1/O1 - 1/O2 = 7.7151950;
+    atan(O2/Oc) - atan(O1/Oc) = 1.3734159 - 0.1512480 = 1.2221679, / 0.8245 = 1.4823140;
+    var = 1.344e-5 * (7.7151950 - 1.4823140) = 8.376992e-5 m^2."""
+    assert FRA4.variance((1.524, 50.0)) == pytest.approx(8.376992e-5, rel=1e-6)
 
 
 def test_random_profile_variance_matches_spectrum_integral():

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from conftest import REPO
@@ -47,7 +48,12 @@ grid:
     kept = df.set_index("run_id").loc[first["run_id"], "elapsed_s"]
     assert list(kept) == list(first["elapsed_s"])  # finished runs were not redone
     h = pd.read_parquet(out / "long" / "histories.parquet")
-    assert h.groupby("run_id").size().nunique() >= 1 and set(h["run_id"]) == set(df["run_id"])
+    assert set(h["run_id"]) == set(df["run_id"])
+    # each run stored its whole crossing once: (20 m span + 10 m car) / v at dt = 2e-4 s, plus t = 0
+    rows = h.groupby("run_id").size()
+    speed = df.set_index("run_id")["speed"]
+    for rid, n in rows.items():
+        assert n == int(np.ceil(30.0 / speed[rid] / 2e-4 - 1e-9)) + 1, (rid, n, speed[rid])
     assert not h.duplicated(["run_id", "t"]).any()
 
 

@@ -72,6 +72,11 @@ def test_batch_peaks_equal_single_runs(method):
                 assert x == pytest.approx(ref[m], rel=1e-10, abs=0), m
             if veh is LOU_ZENG_2007_CAR:
                 assert np.array_equal(got[i], row[:len(METRICS)])
-    # moving forces: car metrics are NaN
-    f = crossing_peaks(MovingForces((0.0, 3.0), (1e5, 1e5)), runs[:2], s)
-    assert np.all(np.isnan(f[:, :4])) and np.all(f[:, 4:] > 0)
+    # moving forces: car metrics are NaN, the bridge metrics those of single runs
+    forces = MovingForces((0.0, 3.0), (1e5, 1e5))
+    f = crossing_peaks(forces, runs[:2], s)
+    assert np.all(np.isnan(f[:, :4]))
+    for row, (br, v, a, irr, _) in zip(f, runs[:2]):
+        ref = simulate(forces, br, v, acceleration=a, irregularity=irr, solver=s, check_resolution=False).peaks()
+        for m, x in zip(METRICS[4:], row[4:]):
+            assert x == pytest.approx(ref[m], rel=1e-10, abs=0), m

@@ -8,6 +8,7 @@ from vbi_study import LOU_ZENG_2007_SECTION4_BRIDGE, LOU_ZENG_2007_SECTION4_CAR,
 
 CAR = LOU_ZENG_2007_SECTION4_CAR
 V = 27.78
+TOL = 1.2e-5
 
 
 @pytest.fixture(scope="module")
@@ -20,13 +21,16 @@ def reference():
 
 @pytest.mark.parametrize("method", ["wilson-theta", "newmark"])
 def test_section4_matches_independent_sprung_mass(method, reference):
-    # dt = 5e-4 s: peaks within 0.1 % of solve_ivp (DOP853, rtol 1e-12)
+    # dt = 5e-4 s against solve_ivp (DOP853, rtol 1e-12).  Observed relative peak errors
+    # (deflection, sprung-mass displacement, acceleration): Wilson-theta 3.1e-6, 8.2e-6, 5.9e-6;
+    # Newmark 7.2e-7, 5.4e-6, 2.3e-6.  They come from the time step (halving it divides each by
+    # about 4: Wilson 8.0e-7, 2.0e-6, 1.3e-6).  Tolerance 1.2e-5: margin 1.5x on the largest.
     r = simulate(CAR, LOU_ZENG_2007_SECTION4_BRIDGE, V, solver=SolverSettings(method=method, dt=5e-4))
     z, zdd, A, _ = reference(r.t)
     assert r.crossing_time == pytest.approx(30.0 / V)
-    assert abs(r.deflection().max() / A.max() - 1) < 1e-3
-    assert abs(r.car_displacement().max() / z.max() - 1) < 1e-3
-    assert abs(np.abs(r.car_acceleration()).max() / np.abs(zdd).max() - 1) < 1e-3
+    assert abs(r.deflection().max() / A.max() - 1) < TOL
+    assert abs(r.car_displacement().max() / z.max() - 1) < TOL
+    assert abs(np.abs(r.car_acceleration()).max() / np.abs(zdd).max() - 1) < TOL
 
 
 def test_degenerate_limit_load_ratios_and_no_pitch():
