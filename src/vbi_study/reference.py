@@ -1,10 +1,14 @@
-"""Straightforward reference implementation of the same model and integrators.
+"""Dense assembly of the same model and integrators: an algebra check of the compiled kernel.
 
 At every time step it assembles the full ``M(t), C(t), K(t)`` and ``F(t)`` of Eq. (50) with
 numpy from the wheelset mode-shape matrix ``Phi`` (axles x modes) and solves the effective
-system with ``numpy.linalg.solve``, one run at a time — the way most research codes (and the
-paper's own program) are written.  It is the baseline of the throughput benchmark and the
-oracle the compiled kernel is tested against (1e-9 relative).
+system with ``numpy.linalg.solve``, one run at a time.  It shares ``vehicle_matrices``,
+``Bridge.modal_matrices``, ``time_grid`` and ``Response`` with the kernel, so the 1e-9 agreement
+of the two proves that the kernel's condensed arithmetic equals dense assembly of the same
+matrices, nothing more: it is not an independent solution of the physics.  (The independent
+checks are the closed forms and separately written formulations in ``tests/``, e.g. the
+Newton–Euler reference in ``tests/newton_euler.py``.)  It is also the baseline of the throughput
+benchmark.
 
 With ``w = Phi A + r`` the wheelset displacements (Eq. 11) and the constraint derivatives
 (Eqs. 12–13) ``w' = Phi A' + v Phi' A + v r'``,
