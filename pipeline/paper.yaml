@@ -6,6 +6,7 @@ steps:
   - run: studies/paper-table1-converged.yaml
   - run: studies/paper-table2.yaml
   - run: studies/paper-table2-converged.yaml
+  - run: studies/paper-ttb2d-compare.yaml
   - table: {result: paper-table1, by: solver_modes, reference: paper-table1, output: tables/table1}
   - table: {result: paper-table1-converged, by: solver_modes, reference: paper-table1, output: tables/table1-converged}
   - table: {result: paper-table2, by: irregularity_length, reference: paper-table2, output: tables/table2}
@@ -14,4 +15,4 @@ steps:
   - figure: {result: paper-section4, channels: [car_acc], output: figures/fig4-sprung-mass-acceleration.png, title: "Fig. 4: vertical acceleration of the sprung mass"}
   - figure: {result: paper-section4, channels: [bridge_mid_disp], output: figures/fig5-midspan-displacement.png, title: "Fig. 5: vertical displacement of the midpoint of the beam"}
   - figure: {result: paper-section4, channels: [bridge_mid_acc], output: figures/fig6-midspan-acceleration.png, title: "Fig. 6: vertical acceleration of the midpoint of the beam"}
-  - comparison: {output: comparison.md}
+  - comparison: {output: comparison.md, peer: {result: paper-ttb2d-compare, table: ttb2d-paper-car}}

@@ -207,3 +207,13 @@ def test_bad_study_message_has_line_and_no_traceback(tmp_path):
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert f"{p}:7: irregularity.depht: unknown key (did you mean 'depth'?)" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_run_reports_a_reference_table_it_cannot_print(tmp_path):
+    # `by` names a column the summary does not have: the runs are stored, the problem is one line
+    p = write(tmp_path, "reference: {table: paper-table1, by: no_such_column}\n", name="ref")
+    r = subprocess.run([sys.executable, "-m", "vbi_study.pipeline.cli", "run", str(p), "--out",
+                        str(tmp_path / "out"), "-q"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "cannot print the reference table" in ln]
+    assert len(lines) == 1 and "no_such_column" in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -28,12 +28,35 @@ def test_tables_match_committed(fresh, name):
             assert (math.isnan(x) and math.isnan(y)) or abs(x - y) <= 1e-7 * max(abs(x), 1e-30), (a[:3], x, y)
 
 
-def test_report_and_figures_match_committed(fresh):
+def assert_same_data(committed, new):
+    """Two CSVs of plotted data: same columns and rows, numbers equal to 1e-7 relative (a regenerated
+    run on another machine may differ in the last bits), text columns equal."""
+    import pandas as pd
+
+    a, b = pd.read_csv(committed), pd.read_csv(new)
+    assert list(a.columns) == list(b.columns) and a.shape == b.shape, (committed, a.shape, b.shape)
+    for c in a.columns:
+        if pd.api.types.is_numeric_dtype(a[c]):
+            scale = a[c].abs().max()
+            same = ((a[c] - b[c]).abs() <= 1e-7 * max(scale, 1e-30)) | (a[c].isna() & b[c].isna())
+            assert same.all(), (committed.name, c)
+        else:
+            assert list(a[c].astype(str)) == list(b[c].astype(str)), (committed.name, c)
+
+
+PAPER_FIGURES = ("fig3-sprung-mass-displacement", "fig4-sprung-mass-acceleration",
+                 "fig5-midspan-displacement", "fig6-midspan-acceleration")
+
+
+def test_report_matches_committed(fresh):
+    # the report's prose is generated from the tables beside it, so its text is compared
     assert (fresh / "comparison.md").read_text() == (REPO / "results" / "comparison.md").read_text()
-    for fig in ("fig3-sprung-mass-displacement", "fig4-sprung-mass-acceleration",
-                "fig5-midspan-displacement", "fig6-midspan-acceleration"):
-        assert (fresh / "figures" / f"{fig}.png").stat().st_size > 10_000
-        assert (REPO / "results" / "figures" / f"{fig}.png").exists()
+
+
+@pytest.mark.parametrize("fig", PAPER_FIGURES)
+def test_figure_data_match_committed(fresh, fig):
+    assert (fresh / "figures" / f"{fig}.png").exists() and (REPO / "results" / "figures" / f"{fig}.png").exists()
+    assert_same_data(REPO / "results" / "figures" / f"{fig}.csv", fresh / "figures" / f"{fig}.csv")
 
 
 @pytest.fixture(scope="module")
@@ -63,5 +86,6 @@ def test_design_report_and_figures_match_committed(fresh_beyond):
     assert (fresh_beyond / "design-check.md").read_text() == (REPO / "results" / "design-check.md").read_text()
     for fig in ("hslm-a-15m-envelopes", "hslm-a-20m-envelopes", "freight-train-fra-envelopes",
                 "hslm-a-15m-critical", "freight-train-fra-critical"):
-        assert (fresh_beyond / "figures" / f"{fig}.png").stat().st_size > 10_000
+        assert (fresh_beyond / "figures" / f"{fig}.png").exists()
         assert (REPO / "results" / "figures" / f"{fig}.png").exists()
+        assert_same_data(REPO / "results" / "figures" / f"{fig}.csv", fresh_beyond / "figures" / f"{fig}.csv")

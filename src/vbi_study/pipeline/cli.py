@@ -65,8 +65,8 @@ def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
         by = s.reference.get("by") or s.grid_keys()[0].replace(".", "_")
         try:
             click.echo(render(build_table(load_summary(dest), by, reference=ref), "text", by))
-        except ValueError:
-            pass
+        except ValueError as exc:
+            click.echo(f"{study}: reference: cannot print the reference table: {exc}", err=True)
     sys.exit(1 if res.failed else 0)
 
 

@@ -55,7 +55,8 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
 
             path = histories(out / arg["result"], arg.get("run"), arg["channels"], out / arg["output"],
                              title=arg.get("title"))
-            yield f"figure -> {path}"
+            history_data(out / arg["result"], arg.get("run"), arg["channels"], out / arg["output"])
+            yield f"figure -> {path} (+ .csv)"
         elif kind == "check":
             from .store import Store
             from .sweeps import design_check, render_check
@@ -79,9 +80,10 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
         elif kind == "envelope":
             from .plots import ENVELOPE_METRICS_TEXT, envelopes
 
-            path = envelopes(out / arg["result"], arg.get("metrics", ENVELOPE_METRICS_TEXT.split(",")),
-                             out / arg["output"], title=arg.get("title"))
-            yield f"envelope -> {path}"
+            metrics = arg.get("metrics", ENVELOPE_METRICS_TEXT.split(","))
+            path = envelopes(out / arg["result"], metrics, out / arg["output"], title=arg.get("title"))
+            envelope_data(out / arg["result"], metrics, out / arg["output"])
+            yield f"envelope -> {path} (+ .csv)"
         elif kind == "critical":
             path = critical_histories(base / arg["study"], out, arg, jobs)
             yield f"critical-speed histories -> {path}"
@@ -90,11 +92,44 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             atomic_write_bytes(out / arg["output"], text.encode())
             yield f"design report -> {out / arg['output']}"
         elif kind == "comparison":
-            text = comparison_report(tables)
+            text = comparison_report(tables, out=out, peer=arg.get("peer"))
             atomic_write_bytes(out / arg["output"], text.encode())
             yield f"comparison -> {out / arg['output']}"
         else:
             raise ValueError(f"{p}: steps[{i}]: unknown step {kind!r}")
+
+
+def _write_csv(df, figure_path):
+    """The data plotted in ``figure_path`` as a CSV beside it (same stem)."""
+    atomic_write_bytes(Path(figure_path).with_suffix(".csv"), df.to_csv(index=False, float_format="%.17g").encode())
+
+
+def history_data(result, run_id, channels, figure_path):
+    """t and the plotted channels of the run drawn by :func:`plots.histories`, from the store."""
+    from .plots import read_histories
+
+    h = read_histories(result, run_id)
+    _write_csv(h[["t"] + list(channels)], figure_path)
+
+
+def envelope_data(result, metrics, figure_path):
+    """Per sweep curve and speed, the plotted metrics (mean over seeds) of :func:`plots.envelopes`."""
+    import pandas as pd
+
+    from .store import Store
+    from .sweeps import _groups, group_columns
+
+    store = Store(Path(result))
+    df = store.read_summary()
+    df = df[df["status"] == "ok"]
+    cols = group_columns(store.read_manifest().get("grid_keys", []))
+    metrics = [m for m in metrics if m in df.columns and df[m].notna().any()]
+    parts = []
+    for key, raw in _groups(df, cols):
+        g = raw.groupby("speed", as_index=False)[metrics].mean().sort_values("speed")
+        g.insert(0, "curve", ", ".join(f"{c}={k}" for c, k in zip(cols, key)) or "all")
+        parts.append(g)
+    _write_csv(pd.concat(parts, ignore_index=True), figure_path)
 
 
 def _dev(table, metric):
@@ -118,66 +153,209 @@ def _worst(table, metric):
     return d[k], k
 
 
-def comparison_report(tables: dict) -> str:
+def _pct(a, b):
+    """100 (a / b - 1)."""
+    return 100.0 * (a / b - 1.0)
+
+
+def _within(values) -> str:
+    """'within X %' of the largest magnitude of a list of percentages."""
+    return f"within {max(abs(v) for v in values):.2g} %"
+
+
+def _table1_section(t1, t1c) -> list:
+    L = ["## Table 1 (effect of the number of modes)", ""]
+    L += ["| metric | largest deviation at paper dt = 0.005 s | at converged dt |", "|---|---:|---:|"]
+    for m in METRICS:
+        a, ka = _worst(t1, m)
+        b, kb = _worst(t1c, m) if t1c is not None else (math.nan, "—")
+        L.append(f"| {m} | {a:+.2f} % (n = {ka}) | {b:+.2f} % (n = {kb}) |")
+    acc = max(abs(v) for v in _dev(t1, "bridge_mid_acc_max").values())
+    rest = max(abs(v) for m in METRICS if m != "bridge_mid_acc_max" for v in _dev(t1, m).values())
+    mom, defl = _ours(t1, "bridge_mid_moment_max"), _ours(t1, "bridge_mid_disp_max")
+    ref = lambda m: {k: float(v) for k, v in t1.loc[(m, "reference")].items()}  # noqa: E731
+    pm, pd_ = ref("bridge_mid_moment_max"), ref("bridge_mid_disp_max")
+    n0, n1 = next(iter(mom)), list(mom)[-1]
+    L += ["", f"With the paper's settings every Table 1 value is reproduced within {rest:.2f} % except the "
+          f"midspan acceleration, within {acc:.2f} %. From n = {n0} to n = {n1} our midspan deflection "
+          f"changes by {_pct(defl[n0], defl[n1]):+.2f} % and the moment by {_pct(mom[n0], mom[n1]):+.2f} % "
+          f"(relative to n = {n1}); the printed values change by {_pct(pd_[n0], pd_[n1]):+.2f} % and "
+          f"{_pct(pm[n0], pm[n1]):+.2f} % (the paper's text says about 0.7 and 8.9 percent).", ""]
+    L += ["Full table: `results/tables/table1.md`; converged: `results/tables/table1-converged.md`.", ""]
+    return L
+
+
+def _table2_section(t2, t2c, out) -> list:
+    L = ["## Table 2 (isolated cosine dip, one mode)", ""]
+    settings = {}
+    for name in ("paper-table2", "paper-table2-converged"):
+        try:
+            df = load_summary(Path(out) / name)
+            settings[name] = (float(df["speed"].iloc[0]), float(df["solver_dt"].iloc[0]))
+        except (ValueError, KeyError, OSError):
+            pass
+    if "paper-table2" in settings:
+        v, dt = settings["paper-table2"]
+        shortest = min(float(c) for c in t2.columns if c != "smooth")
+        L += [f"At {v:g} m/s the paper's dt = {dt:g} s advances {v * dt:.3g} m per step: the {shortest:g} m "
+              f"dip is crossed in {shortest / (v * dt):.2g} steps."]
+    if "paper-table2-converged" in settings:
+        L += [f"The converged study uses dt = {settings['paper-table2-converged'][1]:g} s."]
+    L += [""]
+    L += ["| metric | deviation range at paper dt | deviation range converged | within 5 % (converged) for la = "
+          "| beyond 5 % (converged) for la = |", "|---|---:|---:|---|---|"]
+    rng = lambda x: f"{min(x.values()):+.1f} … {max(x.values()):+.1f} %" if x else "—"  # noqa: E731
+    for m in METRICS:
+        d = {k: v for k, v in _dev(t2, m).items() if k != "smooth"}
+        dc = {k: v for k, v in _dev(t2c, m).items() if k != "smooth"} if t2c is not None else {}
+        within = ", ".join(k for k, v in dc.items() if abs(v) <= 5.0) or "none"
+        beyond = ", ".join(k for k, v in dc.items() if abs(v) > 5.0) or "none"
+        L.append(f"| {m} | {rng(d)} | {rng(dc)} | {within} | {beyond} |")
+    if t2c is not None:
+        L += ["", "Effect of the time step on the deviations (paper dt → converged dt), dips only, "
+              "where the deviation changes by more than 5 percentage points:", ""]
+        moved = []
+        for m in METRICS:
+            d, dc = _dev(t2, m), _dev(t2c, m)
+            for k in d:
+                if k != "smooth" and k in dc and abs(d[k] - dc[k]) > 5.0:
+                    moved.append(f"{m} at la = {k}: {d[k]:+.1f} % → {dc[k]:+.1f} %")
+        L += [("- " + "\n- ".join(moved)) if moved else "- none"]
+        ok = sorted({k for m in METRICS for k, v in _dev(t2c, m).items() if k != "smooth"})
+        all_in = [k for k in ok if all(abs(_dev(t2c, m).get(k, math.inf)) <= 5.0 for m in METRICS)]
+        smooth = [abs(_dev(t2c, m)["smooth"]) for m in METRICS if "smooth" in _dev(t2c, m)]
+        sentence = f"Converged, the smooth column is reproduced {_within(smooth)}; " if smooth else ""
+        L += ["", sentence + f"dip lengths with all seven metrics within 5 %: {', '.join(all_in) or 'none'}. "
+              "The paper does not state how its dip enters the approach or which time level its loads use; "
+              "nothing here is fitted to the printed values.", ""]
+    L += ["Full tables: `results/tables/table2.md` (paper dt) and `results/tables/table2-converged.md`.", ""]
+    return L
+
+
+#: Our metric -> the TTB-2D table's column (its "rear wheelset" is our wheelset 1).
+PEER_COLUMNS = {"car_disp_max": "car_disp_max", "car_acc_max": "car_acc_max",
+                "contact_force_w1_min": "contact_force_rear_min", "contact_force_w1_max": "contact_force_rear_max",
+                "bridge_mid_disp_max": "bridge_mid_disp_max", "bridge_mid_acc_max": "bridge_mid_acc_max",
+                "bridge_mid_moment_max": "bridge_mid_moment_max"}
+PEER_LOWPASS_HZ = 80.0
+
+
+def read_peer(name="ttb2d-paper-car"):
+    """{case label ('smooth', '1.0', ...): {column: value}} of a vendored peer table."""
+    import csv
+    from importlib import resources
+
+    text = resources.files("vbi_study").joinpath("data", f"{name}.csv").read_text()
+    rows = list(csv.DictReader(line for line in text.splitlines() if not line.startswith("#")))
+    out = {}
+    for r in rows:
+        label = "smooth" if not r["dip_length"] else f"{float(r['dip_length']):.1f}"
+        out[label] = {k: float(v) for k, v in r.items() if k not in ("case", "dip_length")}
+    return out
+
+
+def _lowpassed_contact(result, run_id):
+    """Min and max of contact_force_w1 on the span after the peer's 80 Hz zero-phase low-pass
+    (4th-order Butterworth, forward and backward, over the on-span samples)."""
+    import numpy as np
+    from scipy.signal import butter, sosfiltfilt
+
+    from .plots import read_histories
+
+    h = read_histories(result, run_id)
+    f = h["contact_force_w1"].to_numpy()
+    on = np.isfinite(f)
+    dt = float(np.median(np.diff(h["t"].to_numpy())))
+    sos = butter(4, PEER_LOWPASS_HZ, fs=1.0 / dt, output="sos")
+    g = sosfiltfilt(sos, f[on])
+    return float(g.min()), float(g.max())
+
+
+def _peer_section(out, arg, t2, t2c) -> list:
+    peer = read_peer(arg.get("table", "ttb2d-paper-car"))
+    result = Path(out) / arg["result"]
+    df = load_summary(result)
+    ok = df[df["status"] == "ok"]
+    ours = {}
+    from .tables import column_label
+
+    for _, row in ok.iterrows():
+        ours[column_label(row["irregularity_length"], row)] = row
+    cases = [c for c in peer if c in ours]
+    first = ok.iloc[0]
+    L = ["## An independent FE peer: TTB-2D", "",
+         f"`shared/reference/ttb2d-paper-car.csv` (vendored as `src/vbi_study/data/ttb2d-paper-car.csv`): the "
+         "paper's car and bridge computed with TTB-2D (an 80-element FE beam carrying all its modes, Newmark, "
+         "dt = 1e-4 s; its header says how it was run). Beside it, like with like: our "
+         f"`{arg['result']}` study (n = {int(first['solver_modes'])}, {first['solver_method']}, "
+         f"dt = {float(first['solver_dt']):g} s, same window: first axle on to last axle off), its contact "
+         f"force low-passed at {PEER_LOWPASS_HZ:g} Hz like the peer's (4th-order Butterworth, forward and "
+         "backward, over the span); and, one mode, the paper (Table 2) and our converged one-mode run.", ""]
+    L += ["| case | metric | paper (n = 1) | vbi-study n = 1 | vbi-study n = "
+          f"{int(first['solver_modes'])} | TTB-2D | vbi-study n = {int(first['solver_modes'])} vs TTB-2D | "
+          "paper vs TTB-2D |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    dev_ours, dev_paper = {m: [] for m in METRICS}, {m: [] for m in METRICS}
+    apart = []
+    for c in cases:
+        row = ours[c]
+        lo, hi = _lowpassed_contact(result, row["run_id"])
+        many = {m: float(row[m]) for m in METRICS}
+        many["contact_force_w1_min"], many["contact_force_w1_max"] = lo, hi
+        for m in METRICS:
+            pv = peer[c][PEER_COLUMNS[m]]
+            try:
+                paper = float(t2.loc[(m, "reference"), c]) if t2 is not None else math.nan
+            except KeyError:
+                paper = math.nan
+            try:
+                one = float(t2c.loc[(m, "vbi-study"), c]) if t2c is not None else math.nan
+            except KeyError:
+                one = math.nan
+            d1, d2 = _pct(many[m], pv), _pct(paper, pv)
+            dev_ours[m].append(d1)
+            if abs(d1) > 5.0:
+                apart.append(f"{m} at {c} ({d1:+.1f} %)")
+            if not math.isnan(d2):
+                dev_paper[m].append(d2)
+            L.append(f"| {c} | {m} | {paper:.4g} | {one:.4g} | {many[m]:.4g} | {pv:.4g} | {d1:+.2f} % | {d2:+.2f} % |")
+    L += ["", f"Largest difference over the cases {', '.join(cases)}:", ""]
+    L += ["| metric | vbi-study (many modes) vs TTB-2D | paper vs TTB-2D |", "|---|---:|---:|"]
+    for m in METRICS:
+        a = max(dev_ours[m], key=abs) if dev_ours[m] else math.nan
+        b = max(dev_paper[m], key=abs) if dev_paper[m] else math.nan
+        L.append(f"| {m} | {a:+.2f} % | {b:+.2f} % |")
+    close = [m for m in METRICS if dev_ours[m] and max(abs(v) for v in dev_ours[m]) <= 5.0]
+    far = [m for m in METRICS if m not in close]
+    pclose = [m for m in METRICS if dev_paper[m] and max(abs(v) for v in dev_paper[m]) <= 5.0]
+    L += ["", f"vbi-study and TTB-2D agree within 5 % in every case on: {', '.join(close) or 'none'}"
+          + (f" (all {_within([v for m in close for v in dev_ours[m]])})" if close else "")
+          + f"; not on: {', '.join(far) or 'none'}"
+          + (f" (beyond 5 %: {', '.join(apart)})" if apart else "") + ". The paper (one mode) agrees with TTB-2D within 5 % in every "
+          f"case on: {', '.join(pclose) or 'none'}.", ""]
+    return L
+
+
+def comparison_report(tables: dict, out=None, peer: dict | None = None) -> str:
+    """results/comparison.md: every sentence is computed from the tables it sits beside."""
     t1, t1c = tables.get("paper-table1"), tables.get("paper-table1-converged")
     t2, t2c = tables.get("paper-table2"), tables.get("paper-table2-converged")
     L = ["# Comparison with Lou & Zeng (2007)", "",
          "Generated by `vbi-study reproduce` from the stored results of `studies/paper-*.yaml`.",
          "Nothing in the model is tuned towards the printed values; deviations are reported as found.",
-         "Deviation = 100 (vbi-study / paper − 1). Sign conventions: downward positive, sagging moment positive.", ""]
-    L += ["## What was checked before comparing", "",
-          "The solver is verified independently of the paper (tests in `tests/`, run by CI):", "",
-          "| check | source | tolerance |", "|---|---|---|",
-          "| beam frequencies; Section 4 ω1 = 20.847 rad/s | closed form (jπ/L)²√(EI/m) | 1e-13; 0.0015 rad/s |",
-          "| moving constant force, undamped and Rayleigh-damped, 1 and 3 modes | Frýba closed-form modal solution | 1e-4 on the peak midspan deflection (dt = 1e-4 s) |",
-          "| Section 4 sprung mass: peak beam deflection, sprung-mass displacement and acceleration | separately written sprung mass + modal beam, `scipy.integrate.solve_ivp` (DOP853, rtol 1e-12) | 0.1 % (dt = 5e-4 s) |",
-          "| full freight car, n = 1 and 3: all seven Table 1 metrics and the contact-force history | separately written Newton–Euler formulation with contact and bogie forces as multipliers (`tests/newton_euler.py`) | 0.1 % |",
-          "| compiled kernel vs full-matrix reference (`vbi_study.reference`) | same equations, assembled densely each step | 1e-9 relative |",
-          "| observed order of Wilson-θ and Newmark (max error over 0-0.5 s, Section 4) | slope of log error vs log dt | 2 ± 0.1 |",
-          "| halving dt at dt = 3.125e-4 s (Table 1) and 6.25e-5 s (Table 2) | convergence | < 0.1 % on every peak |", ""]
+         "Deviation = 100 (vbi-study / paper − 1). Sign conventions: downward positive, sagging moment positive.", "",
+         "The solver's own verification (closed forms and separately written formulations) is the test suite "
+         "in `tests/`; its tolerances are stated there, not restated here. `vbi_study.reference` is an "
+         "algebra check of the kernel (dense assembly of the same matrices), not an independent solution.", ""]
     if t1 is not None:
-        L += ["## Table 1 (effect of the number of modes)", ""]
-        L += ["| metric | largest deviation at paper dt = 0.005 s | at converged dt = 3.125e-4 s |", "|---|---:|---:|"]
-        for m in METRICS:
-            a, ka = _worst(t1, m)
-            b, kb = _worst(t1c, m) if t1c is not None else (math.nan, "—")
-            L.append(f"| {m} | {a:+.2f} % (n = {ka}) | {b:+.2f} % (n = {kb}) |")
-        acc = max(abs(v) for v in _dev(t1, "bridge_mid_acc_max").values())
-        rest = max(abs(v) for m in METRICS if m != "bridge_mid_acc_max" for v in _dev(t1, m).values())
-        mom = list(_ours(t1, "bridge_mid_moment_max").values())
-        L += ["", f"With the paper's settings every Table 1 value is reproduced within {rest:.2f} % except the "
-              f"midspan acceleration, within {acc:.2f} %. The paper's trend (deflection converged with one "
-              f"mode, bending moment needing five) is reproduced: the moment falls {100 * (1 - mom[-1] / mom[0]):.1f} % "
-              "from n = 1 to n = 15 (printed: 2.686 to 2.467 MN m, 8.2 %; the paper's text quotes 8.9 %, "
-              "i.e. relative to the n = 15 value).", ""]
-        L += ["Full table: `results/tables/table1.md`; converged: `results/tables/table1-converged.md`.", ""]
+        L += _table1_section(t1, t1c)
     if t2 is not None:
-        L += ["## Table 2 (isolated cosine dip, one mode)", ""]
-        L += ["At 27.78 m/s the paper's dt = 0.005 s advances 0.139 m per step: a 0.5 m dip is crossed in "
-              "3.6 steps and a 1.0 m dip in 7.2, so the short-dip columns at the paper's dt are under-resolved. "
-              "The converged column uses dt = 6.25e-5 s (halving it changes every peak by < 0.1 %).", ""]
-        L += ["| metric | deviation range at paper dt | deviation range converged | agrees within 5 % (converged) for la = |",
-              "|---|---:|---:|---|"]
-        for m in METRICS:
-            d = {k: v for k, v in _dev(t2, m).items() if k != "smooth"}
-            dc = {k: v for k, v in _dev(t2c, m).items() if k != "smooth"} if t2c is not None else {}
-            within = ", ".join(k for k, v in dc.items() if abs(v) <= 5.0) or "none"
-            rng = lambda x: f"{min(x.values()):+.1f} … {max(x.values()):+.1f} %" if x else "—"  # noqa: E731
-            L.append(f"| {m} | {rng(d)} | {rng(dc)} | {within} |")
-        L += ["", "The smooth column equals Table 1, n = 1 (reproduced as above). For the dips the beam "
-              "deflection and moment stay within a few per cent of the paper, as the paper's own conclusion "
-              "(the dip barely changes them) predicts. The car-body columns (all lengths) and the contact-force and "
-              "midspan-acceleration columns of the short dips are **not** reproduced: the printed car-body displacement grows to 1.6e-3 m for 10 m dips and the printed "
-              "minimum contact force for the 0.5 m dip is 0.30e5 N, while the printed equations (Eq. 50, 52) "
-              "solved to convergence give the values in `results/tables/table2-converged.md`. The deviation "
-              "does not shrink with dt, so it is not a time-step effect of this solver; the paper does not "
-              "state how its dip enters the approach or which time level its loads use, and we have not "
-              "guessed. These are reported as deviations, not fitted.", ""]
-        L += ["Full tables: `results/tables/table2.md` (paper dt) and `results/tables/table2-converged.md`.", ""]
+        L += _table2_section(t2, t2c, out)
+    if peer and out is not None:
+        L += _peer_section(out, peer, t2, t2c)
     L += ["## Figures 3–6", "",
           "`results/figures/fig3-sprung-mass-displacement.png` … `fig6-midspan-acceleration.png` redraw the "
-          "Section 4 time histories (degenerate limit L1 = L2 = Lt = 0, dt = 0.005 s); the same case agrees "
-          "with the independent sprung-mass solution to 0.1 % (tests).", ""]
+          "Section 4 time histories of `studies/paper-section4.yaml`; the plotted data are beside each figure "
+          "as CSV (`results/figures/fig*.csv`).", ""]
     return "\n".join(L) + "\n"
 
 
@@ -212,8 +390,9 @@ def critical_histories(study_path, out, arg, jobs):
     run_study(crit, out=out, jobs=1, progress=False, cases=lambda: iter([chosen]))
     title = arg.get("title") or (f"{study.name}: histories at the critical speed "
                                  f"{float(row['speed']):.2f} m/s (max {arg['metric']})")
-    return histories(out / crit.name, chosen[0], arg.get("channels", ["bridge_mid_disp", "bridge_mid_acc"]),
-                     out / arg["output"], title=title)
+    channels = arg.get("channels", ["bridge_mid_disp", "bridge_mid_acc"])
+    history_data(out / crit.name, chosen[0], channels, out / arg["output"])
+    return histories(out / crit.name, chosen[0], channels, out / arg["output"], title=title)
 
 
 def design_report(checks: dict, arg: dict) -> str:
