@@ -1,9 +1,13 @@
 """``vbi-study bench``: the throughput benchmark (fast path vs the full-assembly baseline).
 
-Both sides run in this process, one after the other, on the same inputs; each timing is the
-best of several repeats (the usual defence against a noisy machine).  Ratios are runs per
-second of the compiled batch path over the baseline :func:`vbi_study.reference.simulate_reference`,
-both on one core.  The end-to-end rows run ``vbi-study`` itself in a subprocess.
+Both sides run in this process (no worker processes), one after the other, on the same inputs,
+and produce the same outputs: the 14 peak metrics of every run (the baseline computes them from
+its full histories with ``Response.peaks``; the fast path is ``crossing_peaks(..., extended=True)``),
+checked equal to 1e-9 before timing.  Every timing is repeated ``REPEATS`` times (``QUICK_REPEATS``
+with ``--quick``) and reported as min / median / max; ratios and targets use the medians.  The
+baseline :func:`vbi_study.reference.simulate_reference` is dense assembly of the same matrices (an
+algebra check of the kernel), not an independent solution.  The end-to-end rows run ``vbi-study``
+itself in a subprocess.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ from .. import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, CosineDip, SolverSettin
                 __version__, simulate)
 from ..batch import crossing_peaks
 from ..reference import simulate_reference
+from ..response import ALL_METRICS
+
 
 def _repo() -> Path:
     """The checkout holding studies/ and benchmarks/ (the working directory, or this source tree)."""
@@ -30,17 +36,31 @@ def _repo() -> Path:
         if (root / "benchmarks" / "sweep-100k.yaml").exists():
             return root
     raise ValueError("run `vbi-study bench` from the repository root (needs benchmarks/ and studies/)")
+
+
 SPEED = 27.78
+#: Targets of the ratio baseline / fast path on the workload users run: every run at its own speed.
 TARGETS = {1: 300.0, 5: 300.0, 15: 100.0}
+#: Target of the cost of a random-track run over the same run on a cosine dip (issue 8).
+RANDOM_TARGET = 2.0
+REPEATS = 5
+QUICK_REPEATS = 2
 
 
-def _best(fn, repeats=3):
-    best = np.inf
+def _times(fn, repeats):
+    """Wall times [s] of ``repeats`` calls of ``fn``."""
+    out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        out.append(time.perf_counter() - t0)
+    return np.array(out)
+
+
+def _spread(t, per=1.0, unit=1e6, fmt="{:.0f}"):
+    """'median (min-max)' of times ``t`` divided by ``per``, in units of ``1/unit`` s."""
+    x = np.asarray(t) / per * unit
+    return f"{fmt.format(np.median(x))} ({fmt.format(x.min())}-{fmt.format(x.max())})"
 
 
 def _table2_runs(count):
@@ -55,20 +75,67 @@ def _distinct_speed_runs(count):
             for v in np.linspace(24.0, 32.0, count)]
 
 
-def paper_case_ratio(modes, n_fast=2000, n_base=8, repeats=5, shared=True):
+def paper_case_ratio(modes, n_fast=2000, n_base=8, repeats=REPEATS, shared=True):
+    """(baseline times per run, fast times per run) [s], each an array over the repeats."""
     solver = SolverSettings(dt=0.005, modes=modes)
     runs = _table2_runs(n_fast) if shared else _distinct_speed_runs(n_fast)
-    crossing_peaks(LOU_ZENG_2007_CAR, runs[:2], solver)  # compile / load the cache
-    t_fast = _best(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver), repeats) / n_fast
     base_runs = runs[:: max(1, n_fast // n_base)][:n_base]
 
     def baseline():
+        rows = []
         for _, v, a, irr, _ in base_runs:
-            simulate_reference(LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, v, acceleration=a,
-                               irregularity=irr, solver=solver).peaks()
+            p = simulate_reference(LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, v, acceleration=a,
+                                   irregularity=irr, solver=solver).peaks()
+            rows.append([p[m] for m in ALL_METRICS])
+        return np.array(rows)
 
-    t_base = _best(baseline, repeats) / len(base_runs)
+    # same work on both sides: the 14 metrics of every run, equal to 1e-9
+    fast_rows = crossing_peaks(LOU_ZENG_2007_CAR, base_runs, solver, extended=True)
+    base_rows = baseline()
+    ok = np.isfinite(base_rows)
+    if not np.allclose(fast_rows[ok], base_rows[ok], rtol=1e-9, atol=0):
+        raise RuntimeError("fast path and baseline disagree: the benchmark would compare different work")
+    t_fast = _times(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver, extended=True), repeats) / n_fast
+    t_base = _times(baseline, repeats) / len(base_runs)
     return t_base, t_fast
+
+
+def _study_items(vehicle: str, irregularity: str, count: int):
+    """Worker items (run id, case, grid columns) of a study: the paper bridge, n = 5, dt = 0.002 s,
+    ``count`` runs at speeds 10-40 m/s (each at its own speed), built by the study loader."""
+    from .runner import column_name
+    from .study import load_study
+
+    text = (f"name: bench\nvehicle: {vehicle}\nbridge: {{preset: lou-zeng-2007}}\nspeed: 20.0\n"
+            f"irregularity: {irregularity}\nsolver: {{method: wilson-theta, theta: 1.4, dt: 0.002, modes: 5}}\n"
+            f"grid:\n  speed: {{linspace: [10.0, 40.0, {count}]}}\n")
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "bench.yaml"
+        p.write_text(text)
+        study = load_study(p)
+        return [(rid, case, {column_name(k): v for k, v in gv.items()}) for rid, gv, case in study.cases()]
+
+
+RANDOM_TRACK = "{kind: random, spectrum: fra, class: 4, band: [1.524, 100.0], components: 2000, seed: 1}"
+DIP_TRACK = "{kind: cosine-dip, depth: 1.0e-3, length: 3.0, position: 10.0}"
+VEHICLES = {"one paper car": "{preset: lou-zeng-2007}",
+            "20-car train": "{kind: train, cars: [{preset: lou-zeng-2007, count: 20}], spacing: 3.0}"}
+
+
+def random_vs_dip(vehicle: str, count: int, repeats: int):
+    """Per-run times [s] (dip, random) through the pipeline's worker path ``run_batch``."""
+    from .runner import run_batch
+
+    dip, rand = _study_items(vehicle, DIP_TRACK, count), _study_items(vehicle, RANDOM_TRACK, count)
+    run_batch(dip[:1], False)  # compile / load the cache
+    run_batch(rand[:1], False)
+    return (_times(lambda: run_batch(dip, False), repeats) / count,
+            _times(lambda: run_batch(rand, False), repeats) / count)
+
+
+def _slope(x, y):
+    """Least-squares slope of log y against log x."""
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
 class _RssMonitor(threading.Thread):
@@ -133,75 +200,107 @@ def _machine():
 
 
 def run_benchmarks(quick=False, output="results/benchmarks.md"):
+    reps = QUICK_REPEATS if quick else REPEATS
+    n_fast, n_base = (300, 3) if quick else (2000, 8)
     lines = ["# Benchmarks", "", f"Machine: {_machine()}.", "",
-             "Generated by `vbi-study bench`. Baseline: `vbi_study.reference` (full M, C, K, F assembled "
-             "with numpy and `numpy.linalg.solve` at every step, one run at a time). Fast path: the compiled "
-             "batch kernel (`vbi_study.batch.crossing_peaks`), summaries only. Both on one core, in the same "
-             "process, best of 5 repeats; on this shared virtual machine repeated runs of the whole "
-             "benchmark differ by up to about 30 %.", ""]
-    lines += ["## Paper case (Table 2 shape: freight car, 20 m bridge, 27.78 m/s, dt = 0.005 s, dips 0.5-12 m)", "",
-              "| workload | baseline runs/s | fast runs/s | ratio | target | met |", "|---|---:|---:|---:|---:|---|"]
+             f"Generated by `vbi-study bench{' --quick' if quick else ''}`. Baseline: `vbi_study.reference` "
+             "(full M, C, K, F assembled with numpy and `numpy.linalg.solve` at every step, one run at a time; "
+             "dense assembly of the same matrices, an algebra check of the kernel). Fast path: the compiled "
+             "batch kernel (`vbi_study.batch.crossing_peaks`). Both produce the same 14 peak metrics per run "
+             "(checked equal to 1e-9 before timing) in this process, without worker processes. "
+             f"Every timing is repeated {reps} times (`{'QUICK_REPEATS' if quick else 'REPEATS'}` in "
+             "`vbi_study/pipeline/bench.py`) and given as median (min-max); ratios and targets use the medians.", ""]
+    lines += [f"## Paper car, 20 m bridge, dt = 0.005 s, 3 m dip, every run at its own speed (24-32 m/s)", "",
+              f"The workload users run. Baseline: {n_base} runs, fast path: {n_fast} runs per repeat.", "",
+              "| workload | baseline per run [ms] | fast per run [us] | ratio (median) | target | met |",
+              "|---|---:|---:|---:|---:|---|"]
     for n in (1, 5, 15):
-        tb, tf = paper_case_ratio(n, n_fast=300 if quick else 2000, n_base=3 if quick else 8)
-        ratio = tb / tf
-        lines.append(f"| n = {n} | {1 / tb:.1f} | {1 / tf:.0f} | {ratio:.0f}x | >= {TARGETS[n]:.0f}x | "
-                     f"{'yes' if ratio >= TARGETS[n] else 'no'} |")
-    lines += ["", "The dips of a Table 2 sweep share the speed, so their matrices are equal at every step and "
-              "one factorisation per step serves the whole group. Without that sharing (every run at its own "
-              "speed, 24-32 m/s, 3 m dip) the kernel factorises per run:", "",
-              "| workload | baseline runs/s | fast runs/s | ratio |", "|---|---:|---:|---:|"]
+        tb, tf = paper_case_ratio(n, n_fast=n_fast, n_base=n_base, repeats=reps, shared=False)
+        ratio = np.median(tb) / np.median(tf)
+        lines.append(f"| n = {n} | {_spread(tb, unit=1e3, fmt='{:.1f}')} | {_spread(tf)} | {ratio:.0f}x | "
+                     f">= {TARGETS[n]:.0f}x | {'yes' if ratio >= TARGETS[n] else 'no'} |")
+    lines += ["", "## The same at one speed (Table 2 shape: 27.78 m/s, dips 0.5-12 m), no target", "",
+              "The dips of a Table 2 sweep share the speed, so their matrices are equal at every step and one "
+              "factorisation per step serves the whole group.", "",
+              "| workload | baseline per run [ms] | fast per run [us] | ratio (median) |", "|---|---:|---:|---:|"]
     for n in (1, 5, 15):
-        tb, tf = paper_case_ratio(n, n_fast=300 if quick else 2000, n_base=3 if quick else 8, shared=False)
-        lines.append(f"| n = {n}, distinct speeds | {1 / tb:.1f} | {1 / tf:.0f} | {tb / tf:.0f}x |")
+        tb, tf = paper_case_ratio(n, n_fast=n_fast, n_base=n_base, repeats=reps, shared=True)
+        lines.append(f"| n = {n}, one speed | {_spread(tb, unit=1e3, fmt='{:.1f}')} | {_spread(tf)} | "
+                     f"{np.median(tb) / np.median(tf):.0f}x |")
+    count = 5 if quick else 41
+    lines += ["", "## Random track against a cosine dip (pipeline worker path)", "",
+              f"`vbi_study.pipeline.runner.run_batch` on cases built by the study loader: paper bridge, n = 5, "
+              f"dt = 0.002 s, {count} runs at speeds 10-40 m/s (each at its own speed), FRA class 4 random track "
+              "(band 1.524-100 m, 2000 components) against a 1 mm, 3 m cosine dip.", "",
+              "| vehicle | dip per run [ms] | random per run [ms] | ratio random / dip (median) | target | met |",
+              "|---|---:|---:|---:|---:|---|"]
+    for name, veh in VEHICLES.items():
+        td, tr = random_vs_dip(veh, count, reps)
+        ratio = np.median(tr) / np.median(td)
+        lines.append(f"| {name} | {_spread(td, unit=1e3, fmt='{:.2f}')} | {_spread(tr, unit=1e3, fmt='{:.1f}')} | "
+                     f"{ratio:.1f}x | <= {RANDOM_TARGET:.0f}x | {'yes' if ratio <= RANDOM_TARGET else 'no'} |")
+    ncores = os.cpu_count()
     lines += ["", "## End to end and large models", "", "| workload | measured | target | met |", "|---|---:|---:|---|"]
     repo = _repo()
     with tempfile.TemporaryDirectory() as tmp:
         if not quick:
             wall, rss, msg = run_cli(["run", str(repo / "benchmarks" / "sweep-100k.yaml"), "--out", tmp])
-            lines.append(f"| sweep of 100 000 runs (n = 5, speed x damping x dip length), `vbi-study run`, "
-                         f"Parquet written, progress shown | {wall:.1f} s wall, peak RSS {rss / 2**20:.0f} MiB "
-                         f"(process tree) | <= 60 s, <= 2 GB | {'yes' if wall <= 60 and rss <= 2e9 else 'no'} |")
+            lines.append(f"| sweep of 100 000 runs (n = 5, speed x damping x dip length), `vbi-study run` with "
+                         f"`--jobs -1` (all {ncores} cores), Parquet written, progress shown, one run | {wall:.1f} s "
+                         f"wall, peak RSS {rss / 2**20:.0f} MiB (process tree) | <= 60 s, <= 2 GB | "
+                         f"{'yes' if wall <= 60 and rss <= 2e9 else 'no'} |")
         run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q", "--force"])
-        wall, _, _ = run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q", "--force"])
+        walls = np.array([run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q",
+                                   "--force"])[0] for _ in range(reps)])
+        med = float(np.median(walls))
         lines.append(f"| `vbi-study run studies/paper-table1.yaml`, process start to exit (warm compile cache) | "
-                     f"{wall:.2f} s | <= 5 s | {'yes' if wall <= 5 else 'no'} |")
+                     f"{_spread(walls, unit=1, fmt='{:.2f}')} s | <= 5 s | {'yes' if med <= 5 else 'no'} |")
     train = Train((LOU_ZENG_2007_CAR,) * 20, gaps=3.0)
     s30 = SolverSettings(dt=0.001, modes=30)
     simulate(train, LOU_ZENG_2007_BRIDGE, SPEED, solver=SolverSettings(dt=0.01, modes=30), check_resolution=False)
-    t_train = _best(lambda: simulate(train, LOU_ZENG_2007_BRIDGE, SPEED, solver=s30, check_resolution=False), 2)
+    t_train = _times(lambda: simulate(train, LOU_ZENG_2007_BRIDGE, SPEED, solver=s30, check_resolution=False), reps)
     steps = int(np.ceil((20.0 + train.matrices().length) / SPEED / 0.001))
-    lines.append(f"| 20-car freight train, n = 30, dt = 0.001 s, full crossing ({steps} steps, histories kept) | "
-                 f"{t_train:.2f} s per run | <= 1 s | {'yes' if t_train <= 1 else 'no'} |")
-    lines += ["", "## Cost curves (fast path, one core, per run, every run at its own speed)", ""]
-    lines += ["| modes n | 1 | 3 | 5 | 15 | 50 |", "|---|---:|---:|---:|---:|---:|"]
-    cells = []
-    for n in (1, 3, 5, 15, 50):
+    lines.append(f"| 20-car freight train, n = 30, dt = 0.001 s, full crossing ({steps} steps, histories kept), "
+                 f"`simulate` in this process | {_spread(t_train, unit=1, fmt='{:.3f}')} s per run | <= 1 s | "
+                 f"{'yes' if np.median(t_train) <= 1 else 'no'} |")
+    lines += ["", "## Cost curves (fast path, this process, per run in us, every run at its own speed)", ""]
+    modes = (1, 3, 5, 15, 50)
+    lines += ["| modes n | " + " | ".join(map(str, modes)) + " |", "|---|" + "---:|" * len(modes)]
+    cells, med_modes = [], []
+    for n in modes:
         runs = _distinct_speed_runs(100 if quick else 400)
         solver = SolverSettings(dt=0.005, modes=n)
         crossing_peaks(LOU_ZENG_2007_CAR, runs[:2], solver)
-        cells.append(f"{_best(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver)) / len(runs) * 1e6:.0f} us")
+        t = _times(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver), reps) / len(runs)
+        cells.append(_spread(t))
+        med_modes.append(np.median(t))
     lines.append("| paper car, dt = 0.005 s (~216 steps) | " + " | ".join(cells) + " |")
-    lines += ["", "| cars | 1 | 5 | 20 |", "|---|---:|---:|---:|"]
-    cells = []
-    for cars in (1, 5, 20):
+    cars_list = (1, 5, 20)
+    lines += ["", "| cars | " + " | ".join(map(str, cars_list)) + " |", "|---|" + "---:|" * len(cars_list)]
+    cells, med_cars = [], []
+    for cars in cars_list:
         tr = Train((LOU_ZENG_2007_CAR,) * cars, gaps=3.0)
         runs = _distinct_speed_runs(20 if quick else 50)
         solver = SolverSettings(dt=0.005, modes=5)
         crossing_peaks(tr, runs[:1], solver)
-        t = _best(lambda: crossing_peaks(tr, runs, solver)) / len(runs)
-        cells.append(f"{t * 1e6:.0f} us")
+        t = _times(lambda: crossing_peaks(tr, runs, solver), reps) / len(runs)
+        cells.append(_spread(t))
+        med_cars.append(np.median(t))
     lines.append("| train of paper cars, n = 5, dt = 0.005 s | " + " | ".join(cells) + " |")
-    lines += ["", "| time steps (dt) | ~216 (5e-3 s) | ~1080 (1e-3 s) | ~10800 (1e-4 s) |", "|---|---:|---:|---:|"]
-    cells = []
-    for dt in (0.005, 0.001, 0.0001):
+    dts = (0.005, 0.001, 0.0001)
+    lines += ["", "| time step dt [s] | " + " | ".join(f"{d:g}" for d in dts) + " |", "|---|" + "---:|" * len(dts)]
+    cells, med_dt = [], []
+    for dt in dts:
         runs = _distinct_speed_runs(20 if quick else 50)
         solver = SolverSettings(dt=dt, modes=5)
         crossing_peaks(LOU_ZENG_2007_CAR, runs[:1], solver)
-        cells.append(f"{_best(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver)) / len(runs) * 1e6:.0f} us")
+        t = _times(lambda: crossing_peaks(LOU_ZENG_2007_CAR, runs, solver), reps) / len(runs)
+        cells.append(_spread(t))
+        med_dt.append(np.median(t))
     lines.append("| paper car, n = 5 | " + " | ".join(cells) + " |")
-    lines += ["", "Cost grows linearly with the number of steps and of cars on the span, and mildly with the "
-              "number of modes (the modal solve is diagonal plus a rank-6 update per car on the span, "
-              "Woodbury when that rank is below n).", ""]
+    lines += ["", "Least-squares slopes of log(median cost) (1 = proportional): against the number of steps "
+              f"(1/dt) {_slope(1 / np.array(dts), med_dt):.2f}, against the number of cars "
+              f"{_slope(cars_list, med_cars):.2f}, against the number of modes {_slope(modes, med_modes):.2f}.", ""]
     text = "\n".join(lines) + "\n"
     if output:
         Path(output).parent.mkdir(parents=True, exist_ok=True)
