@@ -55,77 +55,89 @@ def freight_car_crossing(t_eval, *, car: dict, bridge: dict, v: float, modes: in
         return (np.asarray(z, dtype=float) for z in profile.evaluate(x))
 
     def kin(t, A, Ad):
-        v = v0 + a * t
-        x = s0 + v0 * t + 0.5 * a * t * t - offsets
+        """Wheel kinematics for times t (nt,), modal states A, Ad (nt, n)."""
+        v = (v0 + a * t)[:, None]
+        x = (s0 + v0 * t + 0.5 * a * t * t)[:, None] - offsets  # (nt, 4)
         on = (x >= 0) & (x <= L)
-        ph = np.where(on[:, None], np.sin(np.outer(x, kj)), 0.0)
-        dph = np.where(on[:, None], kj * np.cos(np.outer(x, kj)), 0.0)
+        ph = np.where(on[..., None], np.sin(x[..., None] * kj), 0.0)  # (nt, 4, n)
+        dph = np.where(on[..., None], kj * np.cos(x[..., None] * kj), 0.0)
         ddph = -ph * kj**2
         r, r1, r2 = surface(x)
-        yw = ph @ A + r
-        ywd = ph @ Ad + v * dph @ A + v * r1
+        mv = lambda P, q: np.einsum("thj,tj->th", P, q)  # noqa: E731
+        yw = mv(ph, A) + r
+        ywd = mv(ph, Ad) + v * mv(dph, A) + v * r1
         # w'' = ph A'' + bias
-        bias = 2 * v * dph @ Ad + (v * v * ddph + a * dph) @ A + v * v * r2 + a * r1
+        bias = 2 * v * mv(dph, Ad) + mv(v[..., None] * v[..., None] * ddph + a * dph, A) + v * v * r2 + a * r1
         return ph, yw, ywd, bias
 
-    def rhs(t, s):
-        yc, th = s[0], s[1]
-        A = s[2:2 + n]
-        ycd, thd = s[2 + n], s[3 + n]
-        Ad = s[4 + n:4 + 2 * n]
+    # the rows of the equations that do not depend on the state (one row per equation, in order:
+    # car body y and pitch, two bogie frames (y, pitch), four wheelsets, n beam modes, four wheels on
+    # the surface, two bogie-wheelset ties (y, pitch))
+    T = np.zeros((nu, nu))
+    rb = 10  # first beam row
+    rw = 10 + n  # first wheel-on-surface row
+    T[0, 0] = mc
+    T[1, 1] = Jc
+    for k in range(2):  # bogie frames
+        iy, it = 2 + 2 * k, 3 + 2 * k
+        h0, h1 = 2 * k, 2 * k + 1
+        T[iy, iy] = mt; T[iy, iF + h0] = 1; T[iy, iF + h1] = 1
+        if Lt > 0:
+            T[it, it] = Jt; T[it, iF + h0] = -Lt; T[it, iF + h1] = Lt
+        else:
+            T[it, it] = 1.0
+    for h in range(4):  # wheelsets
+        T[6 + h, 6 + h] = mw; T[6 + h, iF + h] = -1; T[6 + h, iR + h] = 1
+    for jj in range(n):  # beam modes: Mj A'' - sum_h ph_hj R_h = -Cj A' - Kj A
+        T[rb + jj, iA + jj] = Mj
+    for h in range(4):  # wheel on the beam surface: yw'' - ph_h A'' = bias_h
+        T[rw + h, 6 + h] = 1
+    for k in range(2):  # bogie rigidly tied to its wheelsets
+        h0, h1 = 2 * k, 2 * k + 1
+        r = rw + 4 + 2 * k
+        T[r, 2 + 2 * k] = 1; T[r, 6 + h0] = -0.5; T[r, 6 + h1] = -0.5
+        if Lt > 0:
+            T[r + 1, 3 + 2 * k] = 2 * Lt; T[r + 1, 6 + h0] = 1; T[r + 1, 6 + h1] = -1
+        else:  # no pitch: the two wheelsets share the bogie's force equally
+            T[r + 1, iF + h0] = 1; T[r + 1, iF + h1] = -1
+
+    def solve(t, S):
+        """All accelerations and multipliers for times t (nt,) and states S (nt, 4 + 2n)."""
+        t = np.atleast_1d(t)
+        S = np.atleast_2d(S)
+        nt = len(t)
+        yc, th = S[:, 0], S[:, 1]
+        A = S[:, 2:2 + n]
+        ycd, thd = S[:, 2 + n], S[:, 3 + n]
+        Ad = S[:, 4 + n:4 + 2 * n]
         ph, yw, ywd, bias = kin(t, A, Ad)
-        yt = np.array([(yw[0] + yw[1]) / 2, (yw[2] + yw[3]) / 2])
-        ytd = np.array([(ywd[0] + ywd[1]) / 2, (ywd[2] + ywd[3]) / 2])
-        d = np.array([yt[0] - yc + L1 * th, yt[1] - yc - L2 * th])
-        dd = np.array([ytd[0] - ycd + L1 * thd, ytd[1] - ycd - L2 * thd])
+        yt = np.stack([(yw[:, 0] + yw[:, 1]) / 2, (yw[:, 2] + yw[:, 3]) / 2], axis=1)
+        ytd = np.stack([(ywd[:, 0] + ywd[:, 1]) / 2, (ywd[:, 2] + ywd[:, 3]) / 2], axis=1)
+        lever = np.array([L1, -L2])
+        d = yt - yc[:, None] + lever * th[:, None]
+        dd = ytd - ycd[:, None] + lever * thd[:, None]
         fs = kv * d + cv * dd  # suspension extension force: pulls car down, bogie up
-        Mx = np.zeros((nu, nu))
-        b = np.zeros(nu)
-        r = 0
-        # car body
-        Mx[r, 0] = mc; b[r] = fs[0] + fs[1]; r += 1
-        Mx[r, 1] = Jc; b[r] = -L1 * fs[0] + L2 * fs[1]; r += 1
-        for k in range(2):  # bogie frames
-            iy, it = 2 + 2 * k, 3 + 2 * k
-            h0, h1 = 2 * k, 2 * k + 1
-            Mx[r, iy] = mt; Mx[r, iF + h0] = 1; Mx[r, iF + h1] = 1
-            b[r] = mt * g + Pc[k] - fs[k]; r += 1
-            if Lt > 0:
-                Mx[r, it] = Jt; Mx[r, iF + h0] = -Lt; Mx[r, iF + h1] = Lt
-                b[r] = 0.0
-            else:
-                Mx[r, it] = 1.0
-            r += 1
-        for h in range(4):  # wheelsets
-            Mx[r, 6 + h] = mw; Mx[r, iF + h] = -1; Mx[r, iR + h] = 1
-            b[r] = mw * g; r += 1
-        for jj in range(n):  # beam modes
-            Mx[r, iA + jj] = Mj
-            Mx[r, iR:iR + 4] = -ph[:, jj]
-            b[r] = -Cj[jj] * Ad[jj] - Kj[jj] * A[jj]; r += 1
-        for h in range(4):  # wheel on the beam surface
-            Mx[r, 6 + h] = 1; Mx[r, iA:iA + n] = -ph[h]
-            b[r] = bias[h]; r += 1
-        for k in range(2):  # bogie rigidly tied to its wheelsets
-            h0, h1 = 2 * k, 2 * k + 1
-            Mx[r, 2 + 2 * k] = 1; Mx[r, 6 + h0] = -0.5; Mx[r, 6 + h1] = -0.5; r += 1
-            if Lt > 0:
-                Mx[r, 3 + 2 * k] = 2 * Lt; Mx[r, 6 + h0] = 1; Mx[r, 6 + h1] = -1
-            else:  # no pitch: the two wheelsets share the bogie's force equally
-                Mx[r, iF + h0] = 1; Mx[r, iF + h1] = -1
-            r += 1
-        assert r == nu
-        sol = np.linalg.solve(Mx, b)
-        return sol
+        Mx = np.broadcast_to(T, (nt, nu, nu)).copy()
+        Mx[:, rb:rb + n, iR:iR + 4] = -np.transpose(ph, (0, 2, 1))
+        Mx[:, rw:rw + 4, iA:iA + n] = -ph
+        b = np.zeros((nt, nu))
+        b[:, 0] = fs[:, 0] + fs[:, 1]
+        b[:, 1] = -L1 * fs[:, 0] + L2 * fs[:, 1]
+        b[:, 2] = mt * g + Pc[0] - fs[:, 0]
+        b[:, 4] = mt * g + Pc[1] - fs[:, 1]
+        b[:, 6:10] = mw * g
+        b[:, rb:rb + n] = -Cj * Ad - Kj * A
+        b[:, rw:rw + 4] = bias
+        return np.linalg.solve(Mx, b[..., None])[..., 0]
 
     def f(t, s):
-        u = rhs(t, s)
+        u = solve(t, s)[0]
         return np.concatenate([s[2 + n:], [u[0], u[1]], u[iA:iA + n]])
 
     y0 = np.zeros(4 + 2 * n)
     sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval,
                     rtol=1e-11, atol=1e-14, max_step=max_step)
-    out = np.array([rhs(t, s) for t, s in zip(sol.t, sol.y.T)])
+    out = np.concatenate([solve(sol.t[i:i + 4000], sol.y.T[i:i + 4000]) for i in range(0, len(sol.t), 4000)])
     A = sol.y[2:2 + n].T
     Add = out[:, iA:iA + n]
     mid = np.sin(kj * L / 2)

@@ -34,6 +34,7 @@ CASES = {  # speed [m/s], acceleration [m/s^2], profile
     "smooth": (27.78, 0.0, None),
     "bump": (27.78, 0.0, BUMPS),
     "accelerating": (15.0, 3.0, None),
+    "bump-accelerating": (30.0, 3.0, BUMPS),  # exercises the a r' terms
 }
 DT = 5e-5
 
@@ -75,7 +76,7 @@ def deviations(r, case, modes, dt):
     return abs(dev[worst]), worst, float(np.max(np.abs(r.contact[on, 0] - ref["contact_w1"][on])))
 
 
-# Set from the largest error observed at DT = 5e-5 s over the 3 cases x modes 1, 3 (printed with -s):
+# Set from the largest error observed at DT = 5e-5 s over CASE_MODES (printed with -s):
 # worst relative peak deviation: Newmark 1.45e-5 (accelerating, n = 3, bridge_mid_acc_max),
 # Wilson-theta 2.71e-5 (smooth, n = 3, bridge_mid_acc_max); margin about 1.4x.
 PEAK_TOL = {"newmark": 2e-5, "wilson-theta": 4e-5}
@@ -85,9 +86,13 @@ PEAK_TOL = {"newmark": 2e-5, "wilson-theta": 4e-5}
 CONTACT_TOL = {"newmark": 0.05, "wilson-theta": 0.3}
 
 
+# (the accelerating run over the bumps reaches 33 m/s; with 3 modes it needs a finer step, so it is
+# held at one mode, where it exercises the a r' and a phi' terms of the solver)
+CASE_MODES = [(c, n) for c in CASES for n in (1, 3) if (c, n) != ("bump-accelerating", 3)]
+
+
 @pytest.mark.parametrize("method", ["newmark", "wilson-theta"])
-@pytest.mark.parametrize("modes", [1, 3])
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case,modes", CASE_MODES)
 def test_solver_matches_newton_euler(case, modes, method):
     v, a, prof = CASES[case]
     r = simulate(LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, v, acceleration=a, irregularity=prof,
