@@ -25,7 +25,7 @@ from vbi_study.response import METRICS
 CAR = dict(mc=7.7e4, Jc=1.2e6, kv=1.064e7, cv=1.4e5, mt=1.13e3, Jt=760.0, mw=1.2e3, L1=4.25, L2=4.25, Lt=0.75)
 BRIDGE = dict(L=20.0, EI=2.943e10 * 3.81, m=3.4088e4, zeta=0.025)
 LENGTH = CAR["L1"] + CAR["L2"] + 2 * CAR["Lt"]  # first to last axle [m]
-STATIC_W1 = (CAR["mc"] / 2 + CAR["mt"] + 2 * CAR["mw"]) * 9.81 / 2  # 206 117 N
+STATIC_W1 = (CAR["mc"] / 2 + CAR["mt"] + 2 * CAR["mw"]) * 9.81 / 2  # 206 157 N
 
 # zero for x <= 0 (the car starts on flat track at rest) and beyond the span; r, r', r'' continuous:
 # a 1 mm, 4 m dip starting at 6 m and a 0.5 mm, 2 m hump starting at 12 m (downward positive)
@@ -81,7 +81,8 @@ def deviations(r, case, modes, dt):
 # Wilson-theta 2.71e-5 (smooth, n = 3, bridge_mid_acc_max); margin about 1.4x.
 PEAK_TOL = {"newmark": 2e-5, "wilson-theta": 4e-5}
 # contact force of wheelset 1 on the span, max |solver - reference|: Newmark 0.021 N, Wilson-theta
-# 0.171 N (Wilson reports accelerations extrapolated from t + theta dt); margin about 2x.  These are
+# 0.171 N (Wilson-theta interpolates its step-end accelerations from the solution at t + theta dt);
+# margin about 2x.  These are
 # 2.4e-7 and 1.5e-6 of the static wheelset load STATIC_W1.
 CONTACT_TOL = {"newmark": 0.05, "wilson-theta": 0.3}
 
