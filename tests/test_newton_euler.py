@@ -82,8 +82,7 @@ def deviations(r, case, modes, dt):
 PEAK_TOL = {"newmark": 2e-5, "wilson-theta": 4e-5}
 # contact force of wheelset 1 on the span, max |solver - reference|: Newmark 0.021 N, Wilson-theta
 # 0.171 N (Wilson-theta interpolates its step-end accelerations from the solution at t + theta dt);
-# margin about 2x.  These are
-# 2.4e-7 and 1.5e-6 of the static wheelset load STATIC_W1.
+# margin about 2x.  These are 2.4e-7 and 1.5e-6 of the static wheelset load STATIC_W1.
 CONTACT_TOL = {"newmark": 0.05, "wilson-theta": 0.3}
 
 
