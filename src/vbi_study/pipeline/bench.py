@@ -246,7 +246,7 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
         if not quick:
             wall, rss, msg = run_cli(["run", str(repo / "benchmarks" / "sweep-100k.yaml"), "--out", tmp])
             lines.append(f"| sweep of 100 000 runs (n = 5, speed x damping x dip length), `vbi-study run` with "
-                         f"`--jobs -1` (all {ncores} cores), Parquet written, progress shown, one run | {wall:.1f} s "
+                         f"`--jobs -1` (all {ncores} cores), Parquet written, progress shown, timed once | {wall:.1f} s "
                          f"wall, peak RSS {rss / 2**20:.0f} MiB (process tree) | <= 60 s, <= 2 GB | "
                          f"{'yes' if wall <= 60 and rss <= 2e9 else 'no'} |")
         run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q", "--force"])
