@@ -238,10 +238,12 @@ PEER_COLUMNS = {"car_disp_max": "car_disp_max", "car_acc_max": "car_acc_max",
                 "bridge_mid_disp_max": "bridge_mid_disp_max", "bridge_mid_acc_max": "bridge_mid_acc_max",
                 "bridge_mid_moment_max": "bridge_mid_moment_max"}
 PEER_LOWPASS_HZ = 80.0
+PEER_LOWPASS_ORDER = 4
 
 
 def read_peer(name="ttb2d-paper-car"):
-    """{case label ('smooth', '1.0', ...): {column: value}} of a vendored peer table."""
+    """({case label ('smooth', '1.0', ...): {column: value}}, header comment lines) of a vendored
+    peer table."""
     import csv
     from importlib import resources
 
@@ -251,12 +253,13 @@ def read_peer(name="ttb2d-paper-car"):
     for r in rows:
         label = "smooth" if not r["dip_length"] else f"{float(r['dip_length']):.1f}"
         out[label] = {k: float(v) for k, v in r.items() if k not in ("case", "dip_length")}
-    return out
+    header = [line[1:].strip() for line in text.splitlines() if line.startswith("#")]
+    return out, header
 
 
 def _lowpassed_contact(result, run_id):
     """Min and max of contact_force_w1 on the span after the peer's 80 Hz zero-phase low-pass
-    (4th-order Butterworth, forward and backward, over the on-span samples)."""
+    (Butterworth of order PEER_LOWPASS_ORDER, forward and backward, over the on-span samples)."""
     import numpy as np
     from scipy.signal import butter, sosfiltfilt
 
@@ -266,13 +269,14 @@ def _lowpassed_contact(result, run_id):
     f = h["contact_force_w1"].to_numpy()
     on = np.isfinite(f)
     dt = float(np.median(np.diff(h["t"].to_numpy())))
-    sos = butter(4, PEER_LOWPASS_HZ, fs=1.0 / dt, output="sos")
+    sos = butter(PEER_LOWPASS_ORDER, PEER_LOWPASS_HZ, fs=1.0 / dt, output="sos")
     g = sosfiltfilt(sos, f[on])
     return float(g.min()), float(g.max())
 
 
 def _peer_section(out, arg, t2, t2c) -> list:
-    peer = read_peer(arg.get("table", "ttb2d-paper-car"))
+    name = arg.get("table", "ttb2d-paper-car")
+    peer, header = read_peer(name)
     result = Path(out) / arg["result"]
     df = load_summary(result)
     ok = df[df["status"] == "ok"]
@@ -284,13 +288,14 @@ def _peer_section(out, arg, t2, t2c) -> list:
     cases = [c for c in peer if c in ours]
     first = ok.iloc[0]
     L = ["## An independent FE peer: TTB-2D", "",
-         f"`shared/reference/ttb2d-paper-car.csv` (vendored as `src/vbi_study/data/ttb2d-paper-car.csv`): the "
-         "paper's car and bridge computed with TTB-2D (an 80-element FE beam carrying all its modes, Newmark, "
-         "dt = 1e-4 s; its header says how it was run). Beside it, like with like: our "
+         f"`shared/reference/{name}.csv` (vendored as `src/vbi_study/data/{name}.csv`), whose header reads:", "",
+         *[f"> {line}" for line in header], "",
+         "Beside it, like with like: our "
          f"`{arg['result']}` study (n = {int(first['solver_modes'])}, {first['solver_method']}, "
          f"dt = {float(first['solver_dt']):g} s, same window: first axle on to last axle off), its contact "
-         f"force low-passed at {PEER_LOWPASS_HZ:g} Hz like the peer's (4th-order Butterworth, forward and "
-         "backward, over the span); and, one mode, the paper (Table 2) and our converged one-mode run.", ""]
+         f"force low-passed at {PEER_LOWPASS_HZ:g} Hz like the peer's (Butterworth of order "
+         f"{PEER_LOWPASS_ORDER}, forward and backward, over the span); and, one mode, the paper (Table 2) "
+         "and our converged one-mode run.", ""]
     L += ["| case | metric | paper (n = 1) | vbi-study n = 1 | vbi-study n = "
           f"{int(first['solver_modes'])} | TTB-2D | vbi-study n = {int(first['solver_modes'])} vs TTB-2D | "
           "paper vs TTB-2D |", "|---|---|---:|---:|---:|---:|---:|---:|"]
