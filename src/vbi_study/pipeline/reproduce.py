@@ -101,7 +101,7 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
 
 def _write_csv(df, figure_path):
     """The data plotted in ``figure_path`` as a CSV beside it (same stem)."""
-    atomic_write_bytes(Path(figure_path).with_suffix(".csv"), df.to_csv(index=False, float_format="%.17g").encode())
+    atomic_write_bytes(Path(figure_path).with_suffix(".csv"), df.to_csv(index=False, float_format="%.10g").encode())
 
 
 def history_data(result, run_id, channels, figure_path):
