@@ -24,6 +24,10 @@ TERMS = (
 )
 
 
+def vehicle_of(args, kw):
+    return args[0] if args else kw["vehicle"]
+
+
 class OneTermOff(ReferenceModel):
     """The dense model with ``term`` scaled by ``factor``."""
 
@@ -33,13 +37,17 @@ class OneTermOff(ReferenceModel):
             raise KeyError(term)
         self.c = {t: 1.0 for _, t in TERMS}
         self.c[term] = float(factor)
-        self._memo = (None, None)
+        self._key = (id(vehicle_of(args, kw)), id(self.bridge), self.n, self.v0, self.a, id(self.irr))
+
+    #: kinematics by (model inputs, t), shared by the copies: the 19 mutated runs of one case visit
+    #: the same instants, and the axle positions, mode shapes and profile do not depend on the term
+    _kinematics = {}
 
     def kinematics(self, t):
-        # contact() and matrices() ask for the same instant in turn: evaluate it once (speed only)
-        if self._memo[0] != t:
-            self._memo = (t, super().kinematics(t))
-        return self._memo[1]
+        key = (self._key, t)
+        if key not in self._kinematics:
+            self._kinematics[key] = super().kinematics(t)
+        return self._kinematics[key]
 
     def matrices(self, t):
         vm, a, c = self.vm, self.a, self.c
