@@ -65,10 +65,18 @@ def test_hash_normalises_numbers(tmp_path):
     a = load_study(write(tmp_path, "irregularity: {kind: cosine-dip, depth: 1.0e-3, length: 1}\n", fname="a.yaml"))
     b = load_study(write(tmp_path, "irregularity: {kind: cosine-dip, depth: 0.001, length: 1.0}\n", fname="b.yaml"))
     assert next(a.cases())[0] == next(b.cases())[0]
-    # preset expanded before hashing: overriding a preset value by its own value changes nothing
-    c = load_study(write(tmp_path, "irregularity: {kind: cosine-dip, depth: 0.001, length: 1.0}\n", fname="c.yaml"))
-    c.raw["vehicle"]["mc"] = 77000
-    assert run_id(dict(next(b.cases())[2])) == next(c.cases())[0]
+    # preset expanded before hashing: overriding a preset value by its own value (in the study's
+    # YAML text) changes nothing; overriding it by another value does
+    dip = "irregularity: {kind: cosine-dip, depth: 0.001, length: 1.0}\n"
+    same = BASE.replace("{{preset: lou-zeng-2007}}\nbridge", "{{preset: lou-zeng-2007, mc: 77000}}\nbridge", 1)
+    other = BASE.replace("{{preset: lou-zeng-2007}}\nbridge", "{{preset: lou-zeng-2007, mc: 78000}}\nbridge", 1)
+    assert same != BASE and other != BASE
+    (tmp_path / "c.yaml").write_text(same.format(name="s") + dip)
+    (tmp_path / "d.yaml").write_text(other.format(name="s") + dip)
+    c, d = load_study(tmp_path / "c.yaml"), load_study(tmp_path / "d.yaml")
+    assert next(c.cases())[2]["vehicle"]["mc"] == 77000
+    assert next(c.cases())[0] == next(b.cases())[0]
+    assert next(d.cases())[0] != next(b.cases())[0]
 
 
 def test_run_writes_summary_histories_and_provenance(tmp_path):
@@ -200,3 +208,13 @@ def test_bad_study_message_has_line_and_no_traceback(tmp_path):
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert f"{p}:7: irregularity.depht: unknown key (did you mean 'depth'?)" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_run_reports_a_reference_table_it_cannot_print(tmp_path):
+    # `by` names a column the summary does not have: the runs are stored, the problem is one line
+    p = write(tmp_path, "reference: {table: paper-table1, by: no_such_column}\n", name="ref")
+    r = subprocess.run([sys.executable, "-m", "vbi_study.pipeline.cli", "run", str(p), "--out",
+                        str(tmp_path / "out"), "-q"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "cannot print the reference table" in ln]
+    assert len(lines) == 1 and "no_such_column" in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -142,8 +142,8 @@ def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
         try:
             click.echo(render(build_table(load_summary(dest), by, reference=ref,
                                           reference_label=reference_label(s.reference["table"])), "text", by))
-        except ValueError:
-            pass
+        except ValueError as exc:
+            click.echo(f"{study}: reference: cannot print the reference table: {exc}", err=True)
     sys.exit(1 if res.failed else 0)
 
 
