@@ -217,6 +217,17 @@ def default_approach(vehicle, speed: float, gravity: float = GRAVITY) -> float:
     return float(speed) * math.log(1.0 / APPROACH_DECAY) / rate
 
 
+def resolve_approach(vehicle, speed: float, acceleration: float, gravity: float, approach) -> float:
+    """The approach [m] of a run: ``approach``, or the default (:func:`default_approach`); an
+    accelerating run (``a > 0``) takes at most ``v^2 / (4 a)`` by default, so that it starts at
+    no less than ``v / sqrt(2)``."""
+    if approach is None:
+        approach = default_approach(vehicle, speed, gravity)
+        if acceleration > 0.0:
+            approach = min(approach, 0.25 * speed * speed / acceleration)
+    return non_negative("approach", approach)
+
+
 def _check_resolution(bridge, solver, speed, irregularity, stacklevel=3):
     wn = bridge.circular_frequencies(solver.modes)[-1]
     steps_per_period = 2.0 * np.pi / (wn * solver.dt)
@@ -364,9 +375,7 @@ class RunPlan(NamedTuple):
 def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity, approach=None) -> RunPlan:
     """Time grid, approach, initial state, windows and surface of one run (validated inputs)."""
     vm, arr = _prepared(vehicle, gravity)
-    if approach is None:
-        approach = default_approach(vehicle, speed, gravity)
-    approach = non_negative("approach", approach)
+    approach = resolve_approach(vehicle, speed, acceleration, gravity, approach)
     timing = time_grid(vm.length, bridge, speed, acceleration, solver, approach)
     if not needs_approach(irregularity, vm, arr, speed, acceleration, timing, solver):
         timing = timing._replace(nsteps=timing.nsteps - timing.k_entry, k_entry=0)

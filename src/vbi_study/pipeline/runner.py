@@ -102,7 +102,7 @@ def run_peaks_batch(items):
     :func:`vbi_study.batch.crossing_peaks`."""
     from ..batch import crossing_peaks
     from ..simulation import (ModelValidityWarning, ResolutionWarning, _check_resolution,
-                              default_approach, time_grid, warn_contact_loss)
+                              resolve_approach, time_grid, warn_contact_loss)
     from .build import build_bridge, build_irregularity, build_models
 
     out = []
@@ -131,9 +131,7 @@ def run_peaks_batch(items):
                 if not (dt > 0 and math.isfinite(dt)):
                     raise ValueError(f"solver.dt must be positive, got {dt!r}")
                 s = solver if dt == solver.dt else type(solver)(**{**solver.__dict__, "dt": dt})
-                approach = case.get("approach")
-                if approach is None:
-                    approach = default_approach(vehicle, speed, gravity)
+                approach = resolve_approach(vehicle, speed, acc, gravity, case.get("approach"))
                 timing = time_grid(length, bridge, speed, acc, s, approach)
                 if acc < 0 and speed + acc * (timing.nsteps - timing.k_entry) * dt < 0:
                     raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
