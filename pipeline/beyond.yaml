@@ -23,7 +23,7 @@ steps:
                metrics: [deck_acc_max, bridge_mid_disp_max, daf_disp, car_acc_max_all, unloading_ratio_max]}
   - critical: {study: studies/hslm-a-15m.yaml, metric: deck_acc_max, output: figures/hslm-a-15m-critical.png,
                channels: [bridge_mid_disp, bridge_mid_acc, bridge_mid_moment]}
-  - critical: {study: studies/freight-train-fra.yaml, metric: car_acc_max_all, output: figures/freight-train-fra-critical.png,
+  - critical: {study: studies/freight-train-fra.yaml, metric: car_acc_max, output: figures/freight-train-fra-critical.png,
                channels: [bridge_mid_disp, bridge_mid_acc, car_acc, contact_force_w1]}
   - design-report: {output: design-check.md}
   - report: {result: hslm-a-15m, output: reports/hslm-a-15m.html}

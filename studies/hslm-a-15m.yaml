@@ -4,7 +4,7 @@
 # n0 = 9.0 Hz (I = m (2 L^2 n0 / pi)^2 / E), inside the EN 1991-2 Figure 6.10 band for 15 m
 # (5.33-12.5 Hz, computed in the check).  Damping: Table 6.6 lower limit, the same on every
 # mode (modal); three modes (the greatest of 30 Hz, 1.5 n0 and the third mode); deck peaks
-# over 13 sections and a free-vibration tail of three first-mode periods; the sweep is refined
+# over 25 sections and a free-vibration tail of three first-mode periods; the sweep is refined
 # at 0.1 m/s around each train's acceleration peak.
 # Check the code figures against the standard before design use.
 name: hslm-a-15m

@@ -107,7 +107,7 @@ def test_deck_peak_off_midspan_and_in_the_tail():
 
 
 def test_default_sections_include_midspan_and_reject_even_counts():
-    assert SolverSettings(modes=3).section_count() == 13
+    assert SolverSettings(modes=3).section_count() == 25  # 8 n + 1
     with pytest.raises(ValueError, match="odd"):
         SolverSettings(sections=4)
 
@@ -177,3 +177,42 @@ def test_check_and_envelope_take_the_same_named_statistic(tmp_path):
     r = CliRunner().invoke(main, ["plot", str(res), "--envelope", "--y", "deck_acc_max", "--stat", "p95",
                                   "-o", str(tmp_path / "e2.png")])
     assert r.exit_code == 0, r.output
+
+
+def test_across_seeds_aligns_unsorted_rows():
+    """Rows in any order (refinement, resume, parallel completion): each speed keeps its own
+    section and contact-loss flag."""
+    from vbi_study.pipeline.sweeps import across_seeds
+
+    df = pd.DataFrame({"speed": [20.0, 10.0, 20.0, 10.0], "irregularity_seed": [1, 1, 2, 2],
+                       "deck_acc_max": [5.0, 1.0, 6.0, 2.0], "deck_acc_at": [3.0, 7.0, 4.0, 8.0],
+                       "contact_loss": [True, False, True, False]})
+    g = across_seeds(df, "max", ["deck_acc_max", "deck_acc_at"])
+    assert list(g["speed"]) == [10.0, 20.0]
+    assert list(g["deck_acc_max"]) == [2.0, 6.0] and list(g["deck_acc_at"]) == [8.0, 4.0]
+    assert list(g["contact_loss"]) == [False, True]
+
+
+def test_check_reports_failed_runs(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    res = run(tmp_path, "partial", "{kind: moving-force, axles: [{offset: 0, load: 1.0e3}]}")
+
+    def mark_failed(count):
+        """Mark the first ``count`` stored runs as failed (as a run that raised is stored)."""
+        left = count
+        for part in sorted(res.joinpath("summary.parquet").glob("*.parquet")):
+            t = pq.read_table(part)
+            status = t.column("status").to_pylist()
+            for i in range(len(status)):
+                if left > 0:
+                    status[i], left = "failed", left - 1
+            pq.write_table(t.set_column(t.column_names.index("status"), "status", pa.array(status)), part)
+
+    mark_failed(1)
+    r = CliRunner().invoke(main, ["check", str(res), "--format", "csv"])
+    assert r.exit_code == 1 and "incomplete" in r.output and "failed_runs" in r.output, r.output
+    mark_failed(3)
+    r = CliRunner().invoke(main, ["check", str(res)])
+    assert r.exit_code == 2 and "no successful runs" in r.output and "Traceback" not in r.output, r.output

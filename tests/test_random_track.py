@@ -154,3 +154,59 @@ def test_no_car_body_peak_is_the_start_up_transient(monte_carlo):
     for v in (10.0, 40.0):  # observed: at most 0.9 % per run
         change = np.abs(monte_carlo[v, 2.0] / monte_carlo[v, 1.0] - 1)
         assert change.max() < 0.02, (v, change)
+
+
+def test_car_body_metric_is_never_the_approach_value():
+    """The reported car-body peak is found in the history at a time on the span (t >= 0).  On
+    these seeds the approach carries larger car-body accelerations than the span does (random
+    track excites the car everywhere), so a window that let the approach in would report a value
+    found at t < 0 and fail here."""
+    seen_larger_before = 0
+    for seed in range(4):
+        r = simulate(CAR, BRIDGE, 40.0, irregularity=profile(seed), solver=S, check_resolution=False)
+        acc = np.abs(r.car_acceleration())
+        p = r.peaks()["car_acc_max"]
+        k = np.flatnonzero(acc == p)
+        assert k.size and r.t[k[0]] >= 0.0, (seed, r.t[k])
+        seen_larger_before += acc[r.t < 0].max() > p
+    assert seen_larger_before >= 2  # observed 4 of 4
+
+
+def test_reference_assembly_equals_kernel_on_random_track():
+    """The dense assembly of the same matrices (an algebra check) reads the same profile table,
+    approach and start state: 1e-9 on every state history (observed 4e-13)."""
+    from vbi_study.reference import simulate_reference
+
+    for method, a in (("wilson-theta", 0.0), ("newmark", 0.8)):
+        s = SolverSettings(method=method, dt=0.004, modes=3, tail=0.2)
+        fast = simulate(CAR, BRIDGE, 25.0, acceleration=a, irregularity=profile(5), solver=s, check_resolution=False)
+        ref = simulate_reference(CAR, BRIDGE, 25.0, acceleration=a, irregularity=profile(5), solver=s)
+        assert fast.t[0] < 0 and np.array_equal(fast.t, ref.t)
+        for x, y in ((fast.q, ref.q), (fast.qdd, ref.qdd), (fast.contact, ref.contact)):
+            assert np.abs(x - y).max() <= 1e-9 * np.abs(y).max()
+
+
+def test_start_in_equilibrium_without_an_approach_and_from_where_a_profile_starts():
+    # approach 0: the car starts at t = 0 in equilibrium on the profile under its wheels
+    r = simulate(CAR, BRIDGE, 30.0, irregularity=profile(2), solver=S, approach=0.0, check_resolution=False)
+    assert r.t[0] == 0.0 and np.abs(r.qdd[0, :2]).max() < 1e-9 and np.abs(r.q[0, :2]).max() > 1e-4
+    # a sampled profile that starts 5 m before the bridge: the default approach starts the leading
+    # axle there, not on the zero track before it (no step in r under the leading wheel)
+    from vbi_study import SampledProfile
+
+    x = np.linspace(-5.0, 40.0, 451)
+    prof = SampledProfile(x, 5e-3 + 1e-3 * np.sin(x))
+    r = simulate(CAR, BRIDGE, 30.0, irregularity=prof, solver=S, check_resolution=False)
+    assert r.axle_positions()[0, -1] == pytest.approx(-5.0, abs=30.0 * S.dt)
+    # an accelerating run's default approach starts at no less than half the speed
+    r = simulate(CAR, BRIDGE, 5.0, acceleration=1.0, irregularity=profile(2), solver=S, check_resolution=False)
+    assert 2.5 - 1e-9 <= 5.0 + 1.0 * r.t[0] < 5.0
+
+
+def test_a_table_shorter_than_the_path_is_refused():
+    from vbi_study import TabulatedProfile
+
+    xs = np.linspace(0.0, 10.0, 101)
+    table = np.stack([1e-3 * np.sin(xs), 1e-3 * np.cos(xs), -1e-3 * np.sin(xs), -1e-3 * np.cos(xs)], axis=1)
+    with pytest.raises(ValueError, match="table covers"):
+        simulate(CAR, BRIDGE, 30.0, irregularity=TabulatedProfile(0.0, 0.1, table), solver=S)

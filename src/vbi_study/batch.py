@@ -37,14 +37,15 @@ def supports(irregularity) -> bool:
 
 
 def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY,
-                   extended: bool = False) -> np.ndarray:
+                   extended: bool = False, plans=None) -> np.ndarray:
     """Peaks of each run: columns :data:`~vbi_study.response.METRICS` (the paper's seven), or
     with ``extended`` :data:`~vbi_study.response.ALL_METRICS`.
 
     ``runs`` is a sequence of ``(bridge, speed, acceleration, irregularity, dt)`` or
     ``(bridge, speed, acceleration, irregularity, dt, approach)``; ``dt`` may be None for
     ``solver.dt`` and ``approach`` None for the default.  Inputs are assumed valid (the pipeline
-    validates them first).
+    validates them first).  ``plans`` may hold each run's :func:`~vbi_study.simulation.plan_run`
+    already made (with the run's own solver settings), e.g. to report its number of steps.
     """
     vm, arr = _prepared(vehicle, gravity)
     n = solver.modes
@@ -52,7 +53,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     N = vm.n_dof + n
     solvers: dict = {}
     groups: dict = {}
-    plans = []
+    planned, plans = plans, []
     for i, run in enumerate(runs):
         bridge, speed, a, irr, dt = run[:5]
         approach = run[5] if len(run) > 5 else None
@@ -63,7 +64,8 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
         s = solvers.get(dt) or solvers.setdefault(dt, solver if dt == solver.dt else SolverSettings(
             method=solver.method, dt=dt, modes=n, theta=solver.theta, beta=solver.beta,
             gamma=solver.gamma, tail=solver.tail, sections=solver.sections))
-        plan = plan_run(vehicle, bridge, float(speed), float(a), irr, s, gravity, approach)
+        plan = planned[i] if planned is not None else plan_run(vehicle, bridge, float(speed), float(a), irr, s,
+                                                               gravity, approach)
         plans.append(plan)
         key = (bridge, float(speed), float(a), dt, plan.timing.k_entry)
         groups.setdefault(key, []).append(i)

@@ -76,8 +76,8 @@ class SolverSettings:
         :data:`TAIL_PERIODS` periods of the first bridge mode.  Deck metrics cover it.
     sections : int or None
         Number of equally spaced deck sections ``x_i = i L / (S + 1)`` where the deck metrics
-        are taken; odd, so that the midspan is one of them.  Default ``4 n + 1`` (at least eight
-        sections per half wave of the highest mode).
+        are taken; odd, so that the midspan is one of them.  Default ``8 n + 1``: ``(8n + 2)/j``
+        sections per half wave of mode ``j``, at least eight for the highest.
     """
 
     method: str = "wilson-theta"
@@ -114,8 +114,8 @@ class SolverSettings:
         return float(self.tail)
 
     def section_count(self) -> int:
-        """Number of deck sections (default ``4 n + 1``)."""
-        return self.sections if self.sections is not None else 4 * self.modes + 1
+        """Number of deck sections (default ``8 n + 1``)."""
+        return self.sections if self.sections is not None else 8 * self.modes + 1
 
 
 def deck_sections(bridge: Bridge, solver: SolverSettings) -> np.ndarray:
@@ -205,26 +205,38 @@ def _decay_rate(Mv2, Cv2, Kv2) -> float:
     return rate
 
 
-def default_approach(vehicle, speed: float, gravity: float = GRAVITY) -> float:
-    """Default approach [m]: the distance covered at ``speed`` while the slowest suspension mode
-    of any car decays to :data:`APPROACH_DECAY` of its start-up amplitude,
-    ``v ln(1 / APPROACH_DECAY) / min(zeta_k omega_k)`` (0 for moving forces and for undamped cars,
-    whose transient never decays: give ``approach`` explicitly for those)."""
+def decay_time(vehicle, gravity: float = GRAVITY) -> float:
+    """Time [s] in which the slowest suspension mode of any car decays to :data:`APPROACH_DECAY`
+    of its start-up amplitude, ``ln(1 / APPROACH_DECAY) / min(zeta_k omega_k)`` (0 for moving
+    forces and for undamped cars, whose transient never decays)."""
     _, arr = _prepared(vehicle, gravity)
     rate = arr["decay"]
     if not np.isfinite(rate) or rate <= 0.0:
         return 0.0
-    return float(speed) * math.log(1.0 / APPROACH_DECAY) / rate
+    return math.log(1.0 / APPROACH_DECAY) / rate
 
 
-def resolve_approach(vehicle, speed: float, acceleration: float, gravity: float, approach) -> float:
-    """The approach [m] of a run: ``approach``, or the default (:func:`default_approach`); an
-    accelerating run (``a > 0``) takes at most ``v^2 / (4 a)`` by default, so that it starts at
-    no less than ``v / sqrt(2)``."""
+def default_approach(vehicle, speed: float, gravity: float = GRAVITY, acceleration: float = 0.0) -> float:
+    """Default approach [m]: the distance the vehicle covers in the :func:`decay_time` before the
+    leading axle reaches the bridge at ``speed``, ``v t - a t^2 / 2`` (an accelerating run uses at
+    most ``t = v / (2 a)``, so that it starts at no less than half the speed).  0 for moving forces
+    and for undamped cars: give ``approach`` explicitly for those."""
+    t = decay_time(vehicle, gravity)
+    if acceleration > 0.0:
+        t = min(t, 0.5 * speed / acceleration)
+    return float(speed * t - 0.5 * acceleration * t * t)
+
+
+def resolve_approach(vehicle, speed: float, acceleration: float, gravity: float, approach,
+                     irregularity=None) -> float:
+    """The approach [m] of a run: ``approach``, or :func:`default_approach`, shortened where the
+    profile starts before the bridge (a dip or sampled profile that is zero before its
+    ``support_start``): there the vehicle starts with its leading axle at that start."""
     if approach is None:
-        approach = default_approach(vehicle, speed, gravity)
-        if acceleration > 0.0:
-            approach = min(approach, 0.25 * speed * speed / acceleration)
+        approach = default_approach(vehicle, speed, gravity, acceleration)
+        start = getattr(irregularity, "support_start", -np.inf)
+        if np.isfinite(start) and start < 0.0:
+            approach = min(approach, -start)
     return non_negative("approach", approach)
 
 
@@ -375,7 +387,7 @@ class RunPlan(NamedTuple):
 def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity, approach=None) -> RunPlan:
     """Time grid, approach, initial state, windows and surface of one run (validated inputs)."""
     vm, arr = _prepared(vehicle, gravity)
-    approach = resolve_approach(vehicle, speed, acceleration, gravity, approach)
+    approach = resolve_approach(vehicle, speed, acceleration, gravity, approach, irregularity)
     timing = time_grid(vm.length, bridge, speed, acceleration, solver, approach)
     if not needs_approach(irregularity, vm, arr, speed, acceleration, timing, solver):
         timing = timing._replace(nsteps=timing.nsteps - timing.k_entry, k_entry=0)
@@ -385,15 +397,20 @@ def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity
         # the vehicle must not reverse within the window (a tail on a braking train stops at rest)
         raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
                          "shorten solver.tail")
-    irr = tabulated(irregularity, path_extent(arr["offs"], speed, acceleration, timing, solver))
+    extent = path_extent(arr["offs"], speed, acceleration, timing, solver)
+    irr = tabulated(irregularity, extent)
+    if isinstance(irr, TabulatedProfile) and (extent[0] < irr.x0 or extent[1] > irr.x1):
+        raise ValueError(f"irregularity: the table covers [{irr.x0:.6g}, {irr.x1:.6g}] m but the run "
+                         f"evaluates the profile on [{extent[0]:.6g}, {extent[1]:.6g}] m")
     N = vm.n_dof + solver.modes
-    init = timing.k_entry > 0
-    if init:
+    U0 = V0 = A0 = np.zeros(N)
+    init = False
+    if vm.n_dof:  # start in equilibrium on the profile under the wheels (at rest on a zero one)
         x = _positions(arr["offs"], speed, acceleration, times[:1])[0]
         r, r1, _ = (np.asarray(z, dtype=float) for z in irr.evaluate(x))
-        U0, V0, A0 = initial_state(arr, solver.modes, r, r1, speed + acceleration * times[0])
-    else:
-        U0 = V0 = A0 = np.zeros(N)
+        init = timing.k_entry > 0 or bool(np.any(r != 0.0) or np.any(r1 != 0.0))
+        if init:
+            U0, V0, A0 = initial_state(arr, solver.modes, r, r1, speed + acceleration * times[0])
     slack = 1e-12
     car_in = np.array([crossing_time(f, speed, acceleration) if f > 0 else 0.0 for f in arr["car_front"]])
     car_out = np.array([crossing_time(bridge.span + b, speed, acceleration) for b in arr["car_rear"]])

@@ -19,6 +19,7 @@ derivatives of the same sum.  The same seed always gives the same profile.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -164,7 +165,7 @@ class RandomProfile:
         from .irregularity import TabulatedProfile
 
         h = float(h or self.node_spacing())
-        x0 = float(x0)
+        x0 = math.floor(float(x0) / h) * h  # nodes on one grid i h, whatever the extent asked
         m = max(2, int(np.ceil((float(x1) - x0) / h)) + 1)
         m = -(-m // _NODE_BLOCK) * _NODE_BLOCK  # a few node counts only: chirp filters are reused
         w, a, phi = self.omega, self.amplitude, self.phase
@@ -185,7 +186,9 @@ class RandomProfile:
     def covering(self, x0: float, x1: float):
         """A table (:meth:`tabulate`, default spacing) covering at least ``[x0, x1]``; the last one
         built is kept and reused by every run whose path it covers (the speeds of a Monte-Carlo
-        study share one table per seed), and rebuilt a quarter wider when a path leaves it."""
+        study share one table per seed), and rebuilt a quarter wider when a path leaves it.  The
+        nodes always lie on the grid ``i h``, so a position reads the same nodes from any table
+        (results do not depend on which runs came first, to round-off)."""
         t = self._tables.get("last")
         if t is None or x0 < t.x0 or x1 > t.x1:
             if t is not None:

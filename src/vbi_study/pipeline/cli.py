@@ -345,7 +345,9 @@ def check(result, fmt, where, stat, no_fail):
     except ValueError as exc:
         _fail(str(exc))
     if check_failed(table) and not no_fail:
-        click.echo(f"vbi-study: {int((table['result'] == 'FAIL').sum())} of {len(table)} rows FAIL", err=True)
+        bad = table["result"].value_counts()
+        click.echo("vbi-study: " + ", ".join(f"{n} of {len(table)} rows {k}" for k, n in bad.items() if k != "pass"),
+                   err=True)
         sys.exit(1)
 
 

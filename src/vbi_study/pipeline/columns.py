@@ -58,7 +58,7 @@ PARAMETERS = {
     "bridge.damping_model": ("string", "", "modal with `damping`, else rayleigh",
                              "`rayleigh`: Eq. 51 fitted on modes 1–2 (over-damps higher modes: ζ3 = 1.89ζ, "
                              "ζ5 = 5.03ζ on a simply supported beam); `modal`: the same ζ on every mode"),
-    "bridge.sections": ("integer", "", "4 n + 1", "odd number of equally spaced deck sections x_i = i L/(S+1) "
+    "bridge.sections": ("integer", "", "8 n + 1", "odd number of equally spaced deck sections x_i = i L/(S+1) "
                                                   "where the deck_* peaks are taken (the midspan is one)"),
     "speed": ("number", "m/s", "required", "vehicle speed at t = 0"),
     "acceleration": ("number", "m/s2", "0", "constant acceleration of the vehicle"),
@@ -128,7 +128,9 @@ CHECK_COLUMNS = {
     "n0_hz": ("Hz", "first natural frequency of the deck"),
     "n0_in_band": ("", "n0 inside the EN 1991-2 Figure 6.10 band for the span (yes/no)"),
     "resonance_speeds": ("m/s", "predicted resonance speeds v = n0 d / i inside the swept range"),
-    "result": ("", "FAIL when the deck acceleration exceeds its limit or a wheel lost contact"),
+    "failed_runs": ("", "runs of the curve that failed (present when any did)"),
+    "result": ("", "FAIL when the deck acceleration exceeds its limit or a wheel lost contact; incomplete "
+                   "when some of the curve's runs failed; else pass"),
 }
 
 _BY_COLUMN = {k.replace(".", "_"): k for k in PARAMETERS}

@@ -187,7 +187,8 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
     :data:`vbi_study.design.DEFAULT_STATISTIC`, the same as ``vbi-study check``), named in the
     title."""
     from .. import design
-    from .sweeps import _groups, across_seeds, first_frequency, group_columns, regular_spacing, _vehicle_from_row
+    from .sweeps import (_groups, _vehicle_from_row, across_seeds, first_frequency, group_columns, is_passenger,
+                         regular_spacing)
 
     stat = stat or design.DEFAULT_STATISTIC
 
@@ -222,13 +223,15 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
             ax.plot(g["speed"], g[m], lw=1.0, color=color, label=label if ax is axes[0] else None)
             for v in marks:
                 ax.axvline(v, color=color, ls=":", lw=0.8)
+    # EN 1990 comfort levels are for passenger cars only
+    passenger = is_passenger(_vehicle_from_row(df.iloc[0], manifest.get("base_case", {})))
     for ax, m in zip(axes, metrics):
         if m in ("bridge_mid_acc_max", "deck_acc_max"):
             for track, lim in design.DECK_ACCELERATION_LIMIT.items():
                 ax.axhline(lim, color="r", ls="--", lw=0.9)
                 ax.annotate(f"{lim} m/s² ({track})", (0.01, lim), xycoords=("axes fraction", "data"),
                             fontsize=7, color="r", va="bottom")
-        if m in ("car_acc_max_all", "car_acc_max"):
+        if m in ("car_acc_max_all", "car_acc_max") and passenger:
             for name, lim in design.COMFORT_LEVELS:
                 ax.axhline(lim, color="darkorange", ls="--", lw=0.8)
                 ax.annotate(f"{lim} m/s² ({name})", (0.01, lim), xycoords=("axes fraction", "data"),

@@ -468,13 +468,13 @@ def design_report(checks: dict, arg: dict) -> str:
         L += ["", render_check(t, "markdown")]
         if t.empty or "deck_acc_max" not in t:
             continue
-        fails = t[t["result"] == "FAIL"] if "result" in t else t[t["deck_acc_pass"] == "FAIL"]
+        fails = t[t["result"] != "pass"] if "result" in t else t[t["deck_acc_pass"] == "FAIL"]
         worst = t.loc[t["deck_acc_max"].idxmax()]
         keys = [c for c in t.columns if c not in CHECK_VALUE_COLUMNS]
         case = ", ".join(f"{c} = {worst[c]}" for c in keys) or "the only case"
         stat = f" ({worst['statistic']})" if "statistic" in t else ""
         where = f" at x = {worst['at_x']:.3g} m" if "at_x" in t else ""
-        L += [f"{len(fails)} of {len(t)} cases fail. The governing case is {case}: deck acceleration"
+        L += [f"{len(fails)} of {len(t)} cases fail or are incomplete. The governing case is {case}: deck acceleration"
               f"{stat} {_fmt_num(worst['deck_acc_max'])} m/s²{where} at {worst['at_speed']:.1f} m/s against "
               f"{worst['deck_acc_limit']:g} m/s² (margin {worst['deck_acc_margin']:+.3g} m/s², "
               f"{100 * worst['deck_acc_margin'] / worst['deck_acc_limit']:+.1f} % of the limit).", ""]
@@ -497,4 +497,4 @@ def design_report(checks: dict, arg: dict) -> str:
 CHECK_VALUE_COLUMNS = ("statistic", "track", "deck_acc_max", "at_speed", "at_x", "bridge_mid_acc_max",
                        "deck_acc_limit", "deck_acc_margin", "deck_acc_pass", "car_acc_max", "comfort",
                        "unloading_ratio_max", "contact_loss", "daf_disp_max", "n0_hz", "n0_in_band",
-                       "resonance_speeds", "result")
+                       "resonance_speeds", "failed_runs", "result")

@@ -101,8 +101,8 @@ def run_peaks_batch(items):
     """Peaks of many smooth, cosine-dip or random-track runs through
     :func:`vbi_study.batch.crossing_peaks`."""
     from ..batch import crossing_peaks
-    from ..simulation import (ModelValidityWarning, ResolutionWarning, _check_resolution,
-                              resolve_approach, time_grid, warn_contact_loss)
+    from ..simulation import (ModelValidityWarning, ResolutionWarning, _check_resolution, plan_run,
+                              warn_contact_loss)
     from .build import build_bridge, build_irregularity, build_models
 
     out = []
@@ -118,8 +118,7 @@ def run_peaks_batch(items):
             out.extend(_failed(rid, exc) for rid, _ in members)
             continue
         vehicle, solver, gravity = first["vehicle"], first["solver"], first["gravity"]
-        length = vehicle.matrices(gravity).length
-        runs, ok = [], []
+        runs, ok, plans = [], [], []
         for rid, case in members:
             try:
                 key = json.dumps(case["bridge"], sort_keys=True)
@@ -131,36 +130,31 @@ def run_peaks_batch(items):
                 if not (dt > 0 and math.isfinite(dt)):
                     raise ValueError(f"solver.dt must be positive, got {dt!r}")
                 s = solver if dt == solver.dt else type(solver)(**{**solver.__dict__, "dt": dt})
-                approach = resolve_approach(vehicle, speed, acc, gravity, case.get("approach"))
-                timing = time_grid(length, bridge, speed, acc, s, approach)
-                if acc < 0 and speed + acc * (timing.nsteps - timing.k_entry) * dt < 0:
-                    raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
-                                     "shorten solver.tail")
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always", ResolutionWarning)
                     _check_resolution(bridge, s, speed, irr)
-                runs.append((bridge, speed, acc, irr, dt, approach))
+                plan = plan_run(vehicle, bridge, speed, acc, irr, s, gravity, case.get("approach"))
+                runs.append((bridge, speed, acc, irr, dt, case.get("approach")))
+                plans.append(plan)
                 ok.append((rid, [f"{w.category.__name__}: {w.message}" for w in caught]))
             except Exception as exc:
                 out.append(_failed(rid, exc))
         if not runs:
             continue
         try:
-            peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True)
+            peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True, plans=plans)
         except Exception as exc:  # recorded, the other groups go on
             out.extend(_failed(rid, exc) for rid, _ in ok)
             continue
         each = (time.perf_counter() - t0) / len(runs)
-        steps = [time_grid(length, r[0], r[1], r[2], solver if r[4] == solver.dt else
-                           type(solver)(**{**solver.__dict__, "dt": r[4]}), r[5]) for r in runs]
-        for (rid, warn), p, timing in zip(ok, peaks, steps):
+        for (rid, warn), p, plan in zip(ok, peaks, plans):
             values = dict(zip(ALL_METRICS, map(float, p)))
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", ModelValidityWarning)
                 warn_contact_loss(values["contact_force_min"])
             warn = "; ".join(dict.fromkeys(warn + [f"{w.category.__name__}: {w.message}" for w in caught]))
             row = {"run_id": rid, **values, **run_flags(values), "status": "ok", "error": "",
-                   "warnings": warn, "n_steps": int(timing.nsteps), "elapsed_s": each}
+                   "warnings": warn, "n_steps": int(plan.timing.nsteps), "elapsed_s": each}
             out.append((row, None))
     return out
 

@@ -114,13 +114,13 @@ def across_seeds(g: pd.DataFrame, stat: str, metrics) -> pd.DataFrame:
         return g.sort_values("speed")
     by = g.groupby("speed", sort=True)
     agg = by[metrics].agg(lambda x: design.statistic(x, stat))
-    first = by.head(1).set_index("speed")
-    out = first.drop(columns=[c for c in metrics if c in first]).join(agg).reset_index()
+    first = by.head(1).set_index("speed").sort_index()
+    out = first.drop(columns=[c for c in metrics if c in first]).join(agg)
     if "deck_acc_at" in g:  # the section of the seed with the largest deck acceleration
-        out["deck_acc_at"] = g.loc[by["deck_acc_max"].idxmax(), "deck_acc_at"].to_numpy()
+        out["deck_acc_at"] = g.loc[by["deck_acc_max"].idxmax()].set_index("speed")["deck_acc_at"]
     if "contact_loss" in g:
-        out["contact_loss"] = by["contact_loss"].any().to_numpy()
-    return out
+        out["contact_loss"] = by["contact_loss"].any()
+    return out.reset_index()
 
 
 CHECK_METRICS = ("deck_acc_max", "deck_acc_at", "bridge_mid_acc_max", "car_acc_max_all", "daf_disp",
@@ -138,7 +138,8 @@ def is_passenger(vehicle) -> bool:
 
 def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
                  stat: str = design.DEFAULT_STATISTIC) -> pd.DataFrame:
-    """One row per sweep curve: the envelope over speed against the limits.
+    """One row per sweep curve: the envelope over speed against the limits (``result``: pass,
+    FAIL, or ``incomplete`` when some of the curve's runs failed; ``failed_runs`` counts them).
 
     The deck acceleration is ``deck_acc_max``: every deck section, during the passage and the
     free-vibration tail.  Monte-Carlo studies (several seeds per speed) first take ``stat``
@@ -146,8 +147,11 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
     which.  ``result`` is FAIL where the deck acceleration exceeds its limit or a wheel lost
     contact (the permanent-contact model no longer holds)."""
     ok = df[df["status"] == "ok"]
+    if ok.empty:
+        raise ValueError(f"no successful runs to check ({len(df)} runs, none ok)")
     cols = group_columns(manifest.get("grid_keys", []))
     seeds = "irregularity_seed" in ok and ok["irregularity_seed"].nunique() > 1
+    failed = {key: len(g) for key, g in _groups(df[df["status"] != "ok"], cols)} if (df["status"] != "ok").any() else {}
     rows = []
     for key, raw in _groups(ok, cols):
         g = across_seeds(raw, stat, CHECK_METRICS) if seeds else raw
@@ -189,14 +193,16 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
                 vmax = float(g["speed"].max())
                 res = [v for _, v in design.resonance_speeds(n0, d, vmax) if v >= float(g["speed"].min())]
                 rec["resonance_speeds"] = ", ".join(f"{v:.1f}" for v in res) or "—"
-        rec["result"] = "FAIL" if (not chk["pass"] or lost) else "pass"
+        if failed:
+            rec["failed_runs"] = failed.get(key, 0)
+        rec["result"] = "FAIL" if (not chk["pass"] or lost) else ("incomplete" if failed.get(key) else "pass")
         rows.append(rec)
     return pd.DataFrame(rows)
 
 
 def check_failed(table: pd.DataFrame) -> bool:
-    """Whether any row of a :func:`design_check` table fails."""
-    return bool(len(table)) and "result" in table and bool((table["result"] == "FAIL").any())
+    """Whether any row of a :func:`design_check` table fails or is incomplete (failed runs)."""
+    return bool(len(table)) and "result" in table and bool((table["result"] != "pass").any())
 
 
 def _vehicle_from_row(row, base_case):
