@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from closed_forms import sprung_mass_on_beam
-from vbi_study import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, LOU_ZENG_2007_SECTION4_BRIDGE,
+from vbi_study import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, LOU_ZENG_2007_SECTION4_BRIDGE, METRICS,
                        LOU_ZENG_2007_SECTION4_CAR, SolverSettings, simulate)
 
 
@@ -17,7 +17,7 @@ def test_halving_dt_changes_table1_peaks_below_0p1_percent(modes):
         return simulate(LOU_ZENG_2007_CAR, LOU_ZENG_2007_BRIDGE, 27.78,
                         solver=SolverSettings(dt=dt, modes=modes), check_resolution=False).peaks()
     a, b = p(3.125e-4), p(1.5625e-4)
-    for k in a:
+    for k in METRICS:  # the Table 1 peaks (deck_acc_at is a position that jumps between sections)
         assert abs(a[k] / b[k] - 1) < 1e-3, (k, a[k], b[k])
 
 

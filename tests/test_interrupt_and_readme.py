@@ -53,7 +53,10 @@ grid:
     rows = h.groupby("run_id").size()
     speed = df.set_index("run_id")["speed"]
     for rid, n in rows.items():
-        assert n == int(np.ceil(30.0 / speed[rid] / 2e-4 - 1e-9)) + 1, (rid, n, speed[rid])
+        # the crossing (20 m span + 10 m car) and the study's default tail, three periods of the
+        # paper bridge's first mode, w1 = (pi / L)^2 sqrt(EI / m)
+        tail = 3 * 2 * np.pi / ((np.pi / 20.0) ** 2 * np.sqrt(2.943e10 * 3.81 / 3.4088e4))
+        assert n == int(np.ceil((30.0 / speed[rid] + tail) / 2e-4 - 1e-9)) + 1, (rid, n, speed[rid])
     assert not h.duplicated(["run_id", "t"]).any()
 
 

@@ -184,7 +184,7 @@ def _table1_section(t1, t1c) -> list:
     acc = max(abs(v) for v in _dev(t1, "bridge_mid_acc_max").values())
     rest = max(abs(v) for m in METRICS if m != "bridge_mid_acc_max" for v in _dev(t1, m).values())
     mom, defl = _ours(t1, "bridge_mid_moment_max"), _ours(t1, "bridge_mid_disp_max")
-    ref = lambda m: {k: float(v) for k, v in t1.loc[(m, "reference")].items()}  # noqa: E731
+    ref = lambda m: {k: float(v) for k, v in t1.loc[(m, "paper")].items()}  # noqa: E731
     pm, pd_ = ref("bridge_mid_moment_max"), ref("bridge_mid_disp_max")
     n0, n1 = next(iter(mom)), list(mom)[-1]
     L += ["", f"With the paper's settings every Table 1 value is reproduced within {rest:.2f} % except the "
@@ -320,7 +320,7 @@ def _peer_section(out, arg, t2, t2c) -> list:
         for m in METRICS:
             pv = peer[c][PEER_COLUMNS[m]]
             try:
-                paper = float(t2.loc[(m, "reference"), c]) if t2 is not None else math.nan
+                paper = float(t2.loc[(m, "paper"), c]) if t2 is not None else math.nan
             except KeyError:
                 paper = math.nan
             try:
