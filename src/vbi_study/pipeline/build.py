@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import csv
 from pathlib import Path
 
@@ -12,6 +14,26 @@ from ..irregularity import CosineDip, Smooth
 from ..simulation import SolverSettings
 from ..vehicles import FreightCar, MovingForces, Train
 from .study import FREIGHT_KEYS
+
+#: folder that relative input paths (``vehicle.path``, ``irregularity.path``) resolve from: the
+#: study file's folder, set by :func:`inputs_from` where a study's cases are built
+_INPUT_DIR: contextvars.ContextVar = contextvars.ContextVar("vbi_study_input_dir", default=None)
+
+
+@contextlib.contextmanager
+def inputs_from(folder):
+    """Resolve relative input paths from ``folder`` (None: the current directory) within."""
+    token = _INPUT_DIR.set(None if folder is None else Path(folder))
+    try:
+        yield
+    finally:
+        _INPUT_DIR.reset(token)
+
+
+def input_path(path) -> Path:
+    p = Path(path).expanduser()
+    base = _INPUT_DIR.get()
+    return p if p.is_absolute() or base is None else base / p
 
 
 def build_vehicle(spec: dict):
@@ -34,7 +56,7 @@ def build_vehicle(spec: dict):
 
 def axles_from_csv(path) -> MovingForces:
     """A train from a CSV with columns ``offset`` [m] and ``load`` [N] (header required)."""
-    p = Path(path)
+    p = input_path(path)
     try:
         rows = list(csv.DictReader(p.open()))
     except OSError as exc:
@@ -60,7 +82,7 @@ def profile_from_csv(path):
     """A sampled profile from a CSV with columns ``x`` [m] and ``r`` [m] (header required)."""
     from ..irregularity import SampledProfile
 
-    p = Path(path)
+    p = input_path(path)
     try:
         rows = list(csv.DictReader(p.open()))
         x = [float(r["x"]) for r in rows]

@@ -35,21 +35,41 @@ def main():
 @click.option("--out", default="results", show_default=True, type=click.Path(file_okay=False),
               help="Folder that receives <out>/<name>/.")
 @click.option("--jobs", "-j", default=-1, show_default=True, help="Worker processes (-1: all cores).")
-@click.option("--backend", type=click.Choice(["loky", "dask"]), default="loky", show_default=True)
-@click.option("--scheduler", default=None, help="Dask scheduler address (with --backend dask).")
-@click.option("--force", is_flag=True, help="Rerun runs already stored.")
+@click.option("--backend", type=click.Choice(["loky", "dask"]), default="loky", show_default=True,
+              help="loky: worker processes on this machine; dask: the workers of a Dask cluster "
+                   "(--scheduler, or a local cluster of --jobs processes).")
+@click.option("--scheduler", default=None,
+              help="Dask scheduler address (with --backend dask); unreachable after 10 s is an error.")
+@click.option("--dask-timeout", type=float, default=20.0, show_default=True,
+              help="Seconds to wait for a first Dask worker, or for one after all were lost.")
+@click.option("--force", is_flag=True,
+              help="Compute the study's runs again (rows of other versions of the study are kept).")
+@click.option("--wait", "wait_lock", is_flag=True,
+              help="Wait for another run writing the same store instead of refusing.")
+@click.option("--repair", is_flag=True,
+              help="Set damaged parts of the store aside (damaged/) and compute their runs again.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.option("--batch-size", type=int, default=None, help="Runs per task (default: automatic).")
-def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
-    """Run STUDY.yaml and store its results in Parquet."""
-    from .runner import run_study
+def run(study, out, jobs, backend, scheduler, dask_timeout, force, wait_lock, repair, quiet, batch_size):
+    """Run STUDY.yaml and store its results in Parquet.
+
+    One run writes a store at a time (a second refuses, naming the first one's PID); Ctrl-C or
+    SIGTERM stops within a second or two with every finished run stored (exit 130); a damaged
+    store is refused until --repair."""
+    from .runner import RunError, run_study
+    from .store import StoreError
 
     s = _load(study)
     try:
         res = run_study(s, out=out, jobs=jobs, backend=backend, scheduler=scheduler, force=force,
-                        progress=not quiet, batch_size=batch_size)
+                        progress=not quiet, batch_size=batch_size, wait=wait_lock, repair=repair,
+                        dask_timeout=dask_timeout)
+    except (StoreError, RunError) as exc:
+        _fail(str(exc), 1)
     except ValueError as exc:
         _fail(str(exc))
+    except OSError as exc:
+        _fail(f"{exc.filename or out}: {exc.strerror or exc}", 1)
     dest = Path(out) / s.name
     click.echo(f"{s.name}: {res.ok} ok, {res.failed} failed, {res.skipped} already stored "
                f"({res.total} runs) in {res.wall_s:.2f} s -> {dest}", err=True)

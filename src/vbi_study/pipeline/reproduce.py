@@ -26,6 +26,23 @@ def _steps(pipeline_file):
     return p, steps
 
 
+def under_out(out: Path, rel, field="output") -> Path:
+    """``out / rel`` when it stays inside ``out`` (after resolving ``..`` and symbolic links) and
+    is not itself a symbolic link; otherwise a ValueError naming the step's field."""
+    out = Path(out)
+    p = out / str(rel)
+    root = out.resolve()
+    target = p.resolve()
+    if Path(str(rel)).is_absolute() or (target != root and root not in target.parents):
+        raise ValueError(f"{field}: {rel!r} is outside --out {out}")
+    q = p
+    while q != out and q != q.parent:
+        if q.is_symlink():
+            raise ValueError(f"{field}: {q} is a symbolic link; outputs are written only as real files")
+        q = q.parent
+    return p
+
+
 def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
     """Yield a log line per step."""
     p, steps = _steps(pipeline_file)
@@ -42,56 +59,56 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             res = run_study(study, out=out, jobs=jobs, progress=False)
             yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored"
         elif kind == "table":
-            df = load_summary(out / arg["result"])
+            df = load_summary(under_out(out, arg["result"], "result"))
             ref = read_reference(arg["reference"]) if arg.get("reference") else None
             t = build_table(df, arg["by"], reference=ref)
             tables[arg["result"]] = t
-            stem = out / arg["output"]
+            stem = under_out(out, arg["output"])
             atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
             atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", arg["by"]).encode())
             yield f"table {arg['result']} -> {stem}.md/.csv"
         elif kind == "figure":
             from .plots import histories
 
-            path = histories(out / arg["result"], arg.get("run"), arg["channels"], out / arg["output"],
+            path = histories(under_out(out, arg["result"], "result"), arg.get("run"), arg["channels"], under_out(out, arg["output"]),
                              title=arg.get("title"))
             yield f"figure -> {path}"
         elif kind == "check":
             from .store import Store
             from .sweeps import design_check, render_check
 
-            df = load_summary(out / arg["result"])
-            manifest = Store(out / arg["result"]).read_manifest()
+            df = load_summary(under_out(out, arg["result"], "result"))
+            manifest = Store(under_out(out, arg["result"], "result")).read_manifest()
             t = design_check(df, manifest, manifest.get("base_case", {}))
             checks[arg["result"]] = t
-            stem = out / arg["output"]
+            stem = under_out(out, arg["output"])
             atomic_write_bytes(stem.with_suffix(".md"), render_check(t, "markdown").encode())
             atomic_write_bytes(stem.with_suffix(".csv"), render_check(t, "csv").encode())
             yield f"check {arg['result']} -> {stem}.md/.csv"
         elif kind == "stats-table":
-            df = load_summary(out / arg["result"], arg.get("where"))
+            df = load_summary(under_out(out, arg["result"], "result"), arg.get("where"))
             metrics = tuple(arg.get("metrics", METRICS))
             t = build_table(df, arg["by"], metrics)
-            stem = out / arg["output"]
+            stem = under_out(out, arg["output"])
             atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
             atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", arg["by"]).encode())
             yield f"stats table {arg['result']} -> {stem}.md/.csv"
         elif kind == "envelope":
             from .plots import ENVELOPE_METRICS_TEXT, envelopes
 
-            path = envelopes(out / arg["result"], arg.get("metrics", ENVELOPE_METRICS_TEXT.split(",")),
-                             out / arg["output"], title=arg.get("title"))
+            path = envelopes(under_out(out, arg["result"], "result"), arg.get("metrics", ENVELOPE_METRICS_TEXT.split(",")),
+                             under_out(out, arg["output"]), title=arg.get("title"))
             yield f"envelope -> {path}"
         elif kind == "critical":
             path = critical_histories(base / arg["study"], out, arg, jobs)
             yield f"critical-speed histories -> {path}"
         elif kind == "design-report":
             text = design_report(checks, arg)
-            atomic_write_bytes(out / arg["output"], text.encode())
+            atomic_write_bytes(under_out(out, arg["output"]), text.encode())
             yield f"design report -> {out / arg['output']}"
         elif kind == "comparison":
             text = comparison_report(tables)
-            atomic_write_bytes(out / arg["output"], text.encode())
+            atomic_write_bytes(under_out(out, arg["output"]), text.encode())
             yield f"comparison -> {out / arg['output']}"
         else:
             raise ValueError(f"{p}: steps[{i}]: unknown step {kind!r}")
@@ -213,7 +230,7 @@ def critical_histories(study_path, out, arg, jobs):
     title = arg.get("title") or (f"{study.name}: histories at the critical speed "
                                  f"{float(row['speed']):.2f} m/s (max {arg['metric']})")
     return histories(out / crit.name, chosen[0], arg.get("channels", ["bridge_mid_disp", "bridge_mid_acc"]),
-                     out / arg["output"], title=title)
+                     under_out(out, arg["output"]), title=title)
 
 
 def design_report(checks: dict, arg: dict) -> str:

@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from ..response import ALL_METRICS, METRICS
-from .store import Store, provenance
 
 
 
@@ -244,27 +243,254 @@ class _Interrupts:
             raise KeyboardInterrupt
 
 
+class RunError(Exception):
+    """A study that cannot go on (store unwritable, Dask cluster gone): one line, exit 1."""
+
+
+#: seconds to connect to a Dask scheduler (also the TCP handshake with a wrong-protocol server)
+DASK_CONNECT_TIMEOUT_S = 10.0
+#: seconds to wait for a first Dask worker, or for any worker after all were lost
+DASK_WORKER_TIMEOUT_S = 20.0
+
+
+def _meta_row(rid, case, gcols):
+    return {**flatten(case), **gcols}
+
+
+def execute_batch(items, histories: bool, input_dir=None):
+    """Worker entry point around :func:`run_batch` that never raises: input paths resolve from
+    the study's folder; a batch that raises anything (MemoryError included) is split and each
+    run retried alone, and a run that still raises is recorded failed with its message."""
+    from .build import inputs_from
+
+    with inputs_from(input_dir):
+        return _isolated(items, histories)
+
+
+def _isolated(items, histories):
+    try:
+        return run_batch(items, histories)
+    except Exception as exc:
+        if len(items) > 1:
+            return [r for item in items for r in _isolated([item], histories)]
+        rid, case, gcols = items[0]
+        row, _ = _failed(rid, exc)
+        row.update(_meta_row(rid, case, gcols))
+        return [(row, None)]
+
+
+def _table(rows, columns):
+    """A summary table of ``rows``; a row holding a value Parquet cannot store (an integer past
+    64 bits, say) is stored failed with the reason and that value left empty."""
+    import pyarrow as pa
+
+    rows = [_typed({c: r.get(c) for c in columns} | r) for r in rows]
+    try:
+        return pa.Table.from_pylist(rows)
+    except (pa.ArrowException, OverflowError, TypeError, ValueError):
+        pass
+    good = []
+    for r in rows:
+        try:
+            pa.Table.from_pylist([r])
+            good.append(r)
+            continue
+        except (pa.ArrowException, OverflowError, TypeError, ValueError):
+            pass
+        bad = []
+        for k, v in list(r.items()):
+            try:
+                pa.array([v])
+                if k in INT_COLUMNS and isinstance(v, int) and not -2**63 <= v < 2**63:
+                    raise OverflowError
+            except (pa.ArrowException, OverflowError, TypeError, ValueError):
+                bad.append(f"{k} = {v!r}")
+                r[k] = None
+        r.update({m: math.nan for m in ALL_METRICS}, status="failed",
+                 error=f"cannot store the result: {', '.join(bad)} does not fit a Parquet column")
+        good.append(r)
+    return pa.Table.from_pylist(good)
+
+
+def _histories_table(hists):
+    import pyarrow as pa
+
+    return pa.concat_tables(hists, promote_options="default") if hists else None
+
+
+class _LokyEngine:
+    """Batches in worker processes (one worker for ``jobs = 1`` too), so a signal can stop a
+    study whatever the kernel is doing: the workers are killed, not asked."""
+
+    def __init__(self, n_jobs):
+        from joblib.externals.loky import get_reusable_executor
+
+        self.n_jobs = n_jobs
+        self.executor = get_reusable_executor(max_workers=n_jobs, timeout=60)
+
+    def submit(self, fn, *args):
+        return self.executor.submit(fn, *args)
+
+    def wait(self, futures):
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        done, _ = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+        return done
+
+    def result(self, fut, batch, histories, input_dir):
+        try:
+            return fut.result()
+        except Exception as exc:  # the worker died (killed, out of memory): retry each run alone
+            from concurrent.futures.process import BrokenProcessPool
+
+            if not isinstance(exc, BrokenProcessPool) and "Terminated" not in type(exc).__name__:
+                raise
+            self.__init__(self.n_jobs)
+            if len(batch) > 1:
+                out = []
+                for item in batch:
+                    out.extend(self.result(self.submit(execute_batch, [item], histories, input_dir),
+                                           [item], histories, input_dir))
+                return out
+            rid, case, gcols = batch[0]
+            row, _ = _failed(rid, RuntimeError(f"the worker process died running it ({type(exc).__name__})"))
+            row.update(_meta_row(rid, case, gcols))
+            return [(row, None)]
+
+    def abort(self):
+        self.executor.shutdown(wait=False, kill_workers=True)
+
+    def close(self):
+        pass
+
+
+class _DaskEngine:
+    """Batches on the workers of a Dask cluster (never in the client)."""
+
+    def __init__(self, scheduler, n_jobs, timeout):
+        try:
+            import distributed
+        except ImportError:
+            raise RunError("--backend dask needs the optional extra: pip install 'vbi-study[dask]'") from None
+        self.timeout = timeout
+        self.cluster = None
+        try:
+            if scheduler:
+                self.where = scheduler
+                self.client = distributed.Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S,
+                                                 set_as_default=False)
+            else:
+                self.cluster = distributed.LocalCluster(n_workers=n_jobs, threads_per_worker=1,
+                                                        processes=True, dashboard_address=None)
+                self.where = self.cluster.scheduler_address
+                self.client = distributed.Client(self.cluster, set_as_default=False)
+        except Exception as exc:
+            raise RunError(f"cannot reach the Dask scheduler {scheduler!r} within "
+                           f"{DASK_CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+        try:
+            self.client.wait_for_workers(1, timeout=timeout)
+        except Exception:
+            self.close()
+            raise RunError(f"no Dask worker joined the scheduler {self.where} within {timeout:g} s") from None
+        self.no_workers_since = None
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def wait(self, futures):
+        import distributed
+
+        try:
+            done, _ = distributed.wait(list(futures), timeout=0.5, return_when="FIRST_COMPLETED")
+        except distributed.TimeoutError:
+            done = set()
+        if not done:
+            n = len(self.client.scheduler_info().get("workers", {}))
+            if n:
+                self.no_workers_since = None
+            elif self.no_workers_since is None:
+                self.no_workers_since = time.monotonic()
+            elif time.monotonic() - self.no_workers_since > self.timeout:
+                raise RunError(f"all Dask workers of {self.where} were lost; none came back within "
+                               f"{self.timeout:g} s")
+        return done
+
+    def result(self, fut, batch, histories, input_dir):
+        try:
+            return fut.result()
+        except Exception as exc:  # e.g. KilledWorker: the batch's runs are failed, the rest go on
+            out = []
+            for rid, case, gcols in batch:
+                row, _ = _failed(rid, exc)
+                row.update(_meta_row(rid, case, gcols))
+                out.append((row, None))
+            return out
+
+    def abort(self):
+        self.close()
+
+    def close(self):
+        for thing in (getattr(self, "client", None), self.cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:
+                    pass
+        self.client = None
+        self.cluster = None
+
+
 def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
               scheduler: str | None = None, force: bool = False, progress: bool = True,
-              batch_size: int | None = None, cases=None) -> Outcome:
-    """Run every pending run of ``study`` and stream the results into ``out/<name>/``.
+              batch_size: int | None = None, cases=None, wait: bool = False, repair: bool = False,
+              dask_timeout: float = DASK_WORKER_TIMEOUT_S) -> Outcome:
+    """Run every pending run of ``study`` and store the results in ``out/<name>/``.
 
-    ``cases`` (a callable returning (run_id, grid values, case) tuples) replaces the study's
-    grid; it is how the refinement around resonance peaks adds its runs."""
-    cases_fn = cases or study.cases
-    from joblib import Parallel, delayed, parallel_config
+    Takes the store's writer lock (``StoreLocked`` when another run holds it, unless ``wait``),
+    removes what a crash left (temporary files, unpublished parts), verifies every stored part
+    (``StoreError`` naming a damaged one; ``repair`` sets damaged batches aside and reruns their
+    runs), then runs what is not stored whole: runs stored ok with everything the study records
+    are skipped, unless ``force``.  ``cases`` (a callable returning (run_id, grid values, case)
+    tuples) replaces the study's grid; it is how the refinement around resonance peaks adds its
+    runs."""
+    from .store import Store, StoreError
 
-    t_start = time.perf_counter()
+    if backend not in ("loky", "dask"):
+        raise ValueError(f"unknown backend {backend!r} (loky or dask)")
     out = Path(out)
-    root = (out / study.name).resolve()
-    if out.resolve() not in root.parents:
+    root = out / study.name
+    if out.resolve() not in root.resolve().parents or root.is_symlink():
         raise ValueError(f"study name {study.name!r} would write outside {out}")
-    store = Store(root)
-    if force and cases is None:
-        store.clear()
-    else:
-        store.drop_not_ok()
-    done = store.finished_ids()
+    store = Store(root.resolve())
+    store.lock(wait=wait)
+    try:
+        try:
+            store.adopt_legacy()
+            store.cleanup()
+            bad = store.verify()
+        except OSError as exc:
+            raise StoreError(f"cannot prepare {root}: {exc.strerror or exc}") from None
+        if bad:
+            if not repair:
+                k, rel, problem = bad[0]
+                more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+                raise StoreError(f"{root / rel}: damaged part: {problem}{more}; "
+                                 "`vbi-study run STUDY --repair` sets its runs aside and computes them again")
+            store.set_aside(sorted({k for k, _, _ in bad}))
+        return _run_locked(study, store, out, jobs, backend, scheduler, force, progress, batch_size,
+                           cases, dask_timeout, repaired=sorted({r for _, r, _ in bad}))
+    finally:
+        store.unlock()
+
+
+def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, batch_size, cases,
+                dask_timeout, repaired=()):
+    from .store import StoreError, provenance
+
+    cases_fn = cases or study.cases
+    t_start = time.perf_counter()
+    done = set() if force and cases is None else store.finished_ids(need_histories=study.histories)
 
     grid_cols = [column_name(k) for k in study.grid_keys()]
     # one pass over the run ids: duplicates and stored runs drop out; the column set is the
@@ -290,17 +516,20 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
     current = set(seen)
     if cases is not None:  # runs added to the study (refinement) keep the earlier ones current
         current |= set(store.read_manifest().get("run_ids", []))
-    manifest = dict(meta, status="running", out=str(root), grid_columns=grid_cols,
-                    metrics=list(ALL_METRICS), run_ids=sorted(current))
-    store.write_manifest(manifest)
+    manifest = dict(meta, status="running", out=str(store.root), grid_columns=grid_cols,
+                    metrics=list(ALL_METRICS), run_ids=sorted(current), pid=os.getpid(),
+                    backend=backend, repaired=list(repaired))
+    try:
+        store.write_manifest(manifest)
+    except OSError as exc:
+        raise StoreError(f"cannot write {store.manifest_path}: {exc.strerror or exc}") from None
 
     ncpu = os.cpu_count() or 1
     n_jobs = ncpu if jobs in (None, -1, 0) else max(1, int(jobs))
     if batch_size is None:
         batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
     n_jobs = max(1, min(n_jobs, math.ceil(n_pending / batch_size) if n_pending else 1))
-    if backend == "loky" and n_pending <= 16:
-        n_jobs = 1  # a handful of crossings run faster here than a worker pool starts
+    input_dir = str(study.base_dir)
 
     def batches():
         """Stream batches of pending runs (memory stays flat however large the grid)."""
@@ -316,75 +545,96 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
         if batch:
             yield batch
 
-    rows, hists = [], []
     signals = _Interrupts()
-
-    def write_pending():
-        nonlocal rows, hists
-        if rows:
-            store.write_summary([_typed({c: r.get(c) for c in columns} | r) for r in rows], meta)
-        if hists:
-            store.write_histories(hists, meta)
-        rows, hists = [], []
-
-
     bar = _progress(n_pending, progress)
-    client = None
+    engine = None
+    error = None
+
+    def store_batch(result):
+        rows, hists = [], []
+        for row, hist in result:
+            rows.append(row)
+            if hist is not None and row["status"] == "ok":
+                hists.append(hist)
+        table = _table(rows, columns)
+        ok_ids = {r for r, st in zip(table.column("run_id").to_pylist(), table.column("status").to_pylist())
+                  if st == "ok"}
+        hist = _histories_table([h for h in hists if h.column("run_id")[0].as_py() in ok_ids])
+        try:
+            store.commit(table, hist, meta)
+        except OSError as exc:
+            raise StoreError(f"cannot write results to {store.root}: {exc.strerror or exc}; "
+                             "nothing of the batch was stored, run again to resume") from None
+        for row in table.to_pylist():
+            if row["status"] == "ok":
+                outcome.ok += 1
+            else:
+                outcome.failed += 1
+                if len(outcome.errors) < 5:
+                    outcome.errors.append(f"{row['run_id']}: {row['error']}")
+        bar.update(len(rows))
+
     signals.__enter__()
     try:
-        if backend == "dask":
-            from distributed import Client
-
-            client = Client(scheduler) if scheduler else Client(processes=False)
-            config = dict(backend="dask")
-            return_as = "generator"
-        elif backend == "loky":
-            config = dict(backend="loky" if n_jobs > 1 else "sequential")
-            return_as = "generator_unordered"
-        else:
-            raise ValueError(f"unknown backend {backend!r} (loky or dask)")
-        with parallel_config(**config):
-            results = Parallel(n_jobs=n_jobs if backend != "dask" else -1, return_as=return_as,
-                               batch_size=1, pre_dispatch="2*n_jobs")(
-                delayed(run_batch)(b, study.histories) for b in batches())
-            def consume(batch):
-                for row, hist in batch:
-                    rows.append(row)
-                    if row["status"] == "ok":
-                        outcome.ok += 1
-                    else:
-                        outcome.failed += 1
-                        if len(outcome.errors) < 5:
-                            outcome.errors.append(f"{row['run_id']}: {row['error']}")
-                    if hist is not None:
-                        hists.append(hist)
-                write_pending()
-                bar.update(len(batch))
-
-            for batch in results:
-                # every finished batch goes to disk whole, signals held: an interrupt or a kill
-                # loses only the runs in flight
-                signals.write(lambda: consume(batch))
+        if n_pending:
+            engine = (_DaskEngine(scheduler, n_jobs, dask_timeout) if backend == "dask"
+                      else _LokyEngine(n_jobs))
+            pending = {}
+            source = batches()
+            exhausted = False
+            while True:
+                while not exhausted and len(pending) < 2 * n_jobs:
+                    b = next(source, None)
+                    if b is None:
+                        exhausted = True
+                        break
+                    pending[engine.submit(execute_batch, b, study.histories, input_dir)] = b
+                if not pending:
+                    break
+                for fut in engine.wait(pending):
+                    b = pending.pop(fut)
+                    result = engine.result(fut, b, study.histories, input_dir)
+                    # every finished batch goes to disk whole, signals held: an interrupt or a
+                    # kill loses only the runs in flight
+                    signals.write(lambda: store_batch(result))
     except KeyboardInterrupt:
         outcome.interrupted = True
+    except (RunError, StoreError) as exc:
+        error = exc
     finally:
         signals.__exit__(None, None, None)
+        if engine is not None:
+            (engine.abort if outcome.interrupted or error else engine.close)()
         bar.close()
-        write_pending()
-        if client is not None:
-            client.close()
+        if not outcome.interrupted and error is None:
+            try:
+                store.compact(meta)
+            except OSError:
+                pass  # superseded rows stay; readers take the latest, the next run compacts
         outcome.wall_s = time.perf_counter() - t_start
-        manifest.update(status="interrupted" if outcome.interrupted else "complete",
-                        ok=outcome.ok, failed=outcome.failed, skipped=outcome.skipped,
+        try:
+            ok, failed = store.counts(current)
+        except Exception:
+            ok, failed = outcome.ok, outcome.failed
+        status = "interrupted" if outcome.interrupted else ("failed" if error else "complete")
+        manifest.update(status=status, ok=ok, failed=failed, missing=len(current) - ok - failed,
+                        computed_ok=outcome.ok, computed_failed=outcome.failed, skipped=outcome.skipped,
                         wall_s=round(outcome.wall_s, 3), finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-        store.write_manifest(manifest)
+        if error is not None:
+            manifest["error"] = str(error)
+        try:
+            store.write_manifest(manifest)
+        except OSError:
+            pass  # a full disk: the manifest still says running; readers see no writer -> interrupted
+    if error is not None:
+        raise error
     if study.refine and cases is None and not outcome.interrupted:
         from .sweeps import refinement_cases
 
         extra = refinement_cases(study, store.read_summary())
         if extra:
-            more = run_study(study, out=out, jobs=jobs, backend=backend, scheduler=scheduler,
-                             progress=progress, batch_size=batch_size, cases=lambda: iter(extra))
+            more = _run_locked(study, store, out, jobs, backend, scheduler, False, progress, batch_size,
+                               lambda: iter(extra), dask_timeout)
             outcome.ok += more.ok
             outcome.failed += more.failed
             outcome.total += more.total

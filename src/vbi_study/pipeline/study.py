@@ -266,15 +266,56 @@ def normalise(x):
     raise TypeError(f"cannot normalise {x!r}")
 
 
-def run_id(case: dict) -> str:
-    """Content hash (16 hex digits) of a resolved case."""
-    text = json.dumps(normalise(case), sort_keys=True, separators=(",", ":"))
+def identity_fragment(histories: bool) -> str:
+    """What the run id holds besides the resolved case: what is recorded and the model version
+    (:data:`vbi_study.model_version.MODEL_VERSION`).  Input files enter the case itself as their
+    content hash (``vehicle.sha256``, ``irregularity.sha256``)."""
+    from ..model_version import MODEL_VERSION
+
+    return _canonical({"histories": bool(histories), "model_version": MODEL_VERSION})
+
+
+def _hash_fragments(frag: dict, ident: str) -> str:
+    text = "{" + ",".join(f'"{k}":{frag[k]}' for k in sorted(frag)) + f',"~identity":{ident}' + "}"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_id(case: dict, histories: bool = False) -> str:
+    """Run identity (16 hex digits): hash of the resolved case (input files by content), whether
+    histories are recorded, and the model version.  Equal to the ids :meth:`Study.cases` yields."""
+    return _hash_fragments({k: _canonical(v) for k, v in case.items()}, identity_fragment(histories))
+
+
+# --- input files ----------------------------------------------------------------------------
+
+def input_file(path: str, base, err, field) -> tuple[Path, str]:
+    """Resolve ``path`` (as written in the study) against the study file's folder ``base``; it
+    must be a regular readable file (a FIFO or device is refused without opening it).  Returns
+    the resolved path and the SHA-256 of its contents."""
+    import os
+    import stat
+
+    p = Path(path).expanduser()
+    if not p.is_absolute() and base is not None:
+        p = Path(base) / p
+    try:
+        st = os.stat(p)
+    except OSError as exc:
+        err(field, f"cannot read {path!r} ({p}): {exc.strerror}")
+    if not stat.S_ISREG(st.st_mode):
+        err(field, f"{path!r} ({p}) is not a regular file")
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+    except OSError as exc:
+        err(field, f"cannot read {path!r} ({p}): {exc.strerror}")
+    return p, digest
 
 
 # --- resolution: presets and defaults ------------------------------------------------------
 
-def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
+def resolve_vehicle(spec: dict, err, field="vehicle", base=None) -> dict:
     spec = dict(spec)
     if "preset" in spec:
         name = spec.pop("preset")
@@ -329,7 +370,7 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
             count = c.pop("count", 1)
             if not (_is_number(count) and float(count).is_integer() and count >= 1):
                 err(f"{field}.cars[{i}].count", f"expected a positive integer, got {count!r}")
-            resolved = resolve_vehicle(c, err, f"{field}.cars[{i}]")
+            resolved = resolve_vehicle(c, err, f"{field}.cars[{i}]", base)
             if resolved["kind"] == "train":
                 err(f"{field}.cars[{i}].kind", "a train cannot contain a train")
             out.extend([resolved] * int(count))
@@ -342,6 +383,9 @@ def resolve_vehicle(spec: dict, err, field="vehicle") -> dict:
     elif kind == "csv":
         if not isinstance(spec.get("path"), str):
             err(f"{field}.path", "expected the path of a CSV of axle offsets and loads")
+        # the path stays as written (ids do not depend on where the checkout lives); the
+        # contents enter the run id through their hash
+        spec["sha256"] = input_file(spec["path"], base, err, f"{field}.path")[1]
     return spec
 
 
@@ -389,7 +433,7 @@ def resolve_bridge(spec: dict, err) -> dict:
     return spec
 
 
-def resolve_irregularity(raw_irr, span, err) -> dict:
+def resolve_irregularity(raw_irr, span, err, base=None) -> dict:
     irr = dict(raw_irr if raw_irr is not None else {"kind": "smooth"})
     kind = irr.setdefault("kind", "smooth")
     if kind not in IRREGULARITY_KINDS:
@@ -411,6 +455,10 @@ def resolve_irregularity(raw_irr, span, err) -> dict:
         from .randomtrack import resolve_random
 
         irr = resolve_random(irr, err)
+    if kind == "profile-csv":
+        if not isinstance(irr.get("path"), str):
+            err("irregularity.path", "expected the path of a CSV of x and r")
+        irr["sha256"] = input_file(irr["path"], base, err, "irregularity.path")[1]
     return irr
 
 
@@ -429,26 +477,26 @@ def resolve_solver(raw_solver, err) -> dict:
 SECTIONS = ("vehicle", "bridge", "irregularity", "solver")
 
 
-def resolve_section(name, raw: dict, err, span=None):
+def resolve_section(name, raw: dict, err, span=None, base=None):
     if name == "vehicle":
-        return resolve_vehicle(raw["vehicle"], err)
+        return resolve_vehicle(raw["vehicle"], err, base=base)
     if name == "bridge":
         return resolve_bridge(raw["bridge"], err)
     if name == "irregularity":
-        return resolve_irregularity(raw.get("irregularity"), span, err)
+        return resolve_irregularity(raw.get("irregularity"), span, err, base)
     return resolve_solver(raw.get("solver"), err)
 
 
-def resolve_case(raw: dict, err) -> dict:
+def resolve_case(raw: dict, err, base=None) -> dict:
     """A fully resolved case (presets expanded, defaults filled): what is hashed and run."""
     for k in ("vehicle", "bridge", "speed"):
         if k not in raw:
             err(k, "missing")
-    case = {"vehicle": resolve_section("vehicle", raw, err),
+    case = {"vehicle": resolve_section("vehicle", raw, err, base=base),
             "bridge": resolve_section("bridge", raw, err),
             "speed": raw["speed"], "acceleration": raw.get("acceleration", 0.0),
             "gravity": raw.get("gravity", 9.81)}
-    case["irregularity"] = resolve_section("irregularity", raw, err, case["bridge"]["span"])
+    case["irregularity"] = resolve_section("irregularity", raw, err, case["bridge"]["span"], base)
     case["solver"] = resolve_section("solver", raw, err)
     return case
 
@@ -471,6 +519,11 @@ class Study:
     seeds: int
     reference: dict | None
     refine: dict | None = None
+
+    @property
+    def base_dir(self) -> Path:
+        """The study file's folder: relative input paths resolve from here."""
+        return Path(self.path).resolve().parent
 
     @property
     def n_runs(self) -> int:
@@ -496,6 +549,7 @@ class Study:
         seed0 = raw_irr.get("seed", 0) if isinstance(raw_irr, dict) else 0
         memo: dict = {}
         base_frag = {k: _canonical(v) for k, v in self.base.items()}
+        ident = identity_fragment(self.histories)
 
         def section(name, patch, span):
             key = (name, json.dumps(patch, sort_keys=True, default=str), span)
@@ -504,7 +558,7 @@ class Study:
                 raw = {name: copy.deepcopy(self.raw.get(name))} if name in self.raw else {}
                 for k, v in patch:
                     set_path(raw, k, v)
-                value = resolve_section(name, raw, _raise_plain, span)
+                value = resolve_section(name, raw, _raise_plain, span, self.base_dir)
                 hit = memo[key] = (value, _canonical(value))
             return hit
 
@@ -540,8 +594,7 @@ class Study:
                     c = dict(case, irregularity=dict(case["irregularity"], seed=int(seed0) + s))
                     f = dict(frag, irregularity=_canonical(c["irregularity"]))
                     gv = dict(gv, **{"irregularity.seed": int(seed0) + s})
-                text = "{" + ",".join(f'"{k}":{f[k]}' for k in sorted(f)) + "}"
-                yield hashlib.sha256(text.encode()).hexdigest()[:16], dict(gv), c
+                yield _hash_fragments(f, ident), dict(gv), c
 
 
 def _raise_plain(field, message):
@@ -594,8 +647,9 @@ def load_study(path) -> Study:
         err("seeds", f"must be >= 1, got {seeds}")
     if seeds > 1 and raw.get("irregularity", {}).get("kind") != "random":
         err("seeds", "needs irregularity.kind: random")
-    base = resolve_case(raw, err)
-    validate_case(base, err)
+    base_dir = path.resolve().parent
+    base = resolve_case(raw, err, base_dir)
+    validate_case(base, err, base_dir)
     # each grid value applied alone to the base case must build (combinations are checked at run time)
     for keys, values in axes:
         for vals in values:
@@ -606,7 +660,7 @@ def load_study(path) -> Study:
                     _check_type(kind, v, err, f"grid.{k}")
                 set_path(r, k, v)
             field_err = _grid_err(err, keys)
-            validate_case(resolve_case(r, field_err), field_err)
+            validate_case(resolve_case(r, field_err, base_dir), field_err, base_dir)
     ref = data.get("reference")
     return Study(path=path, text=text, name=name, raw=raw, base=base, axes=axes,
                  histories=bool(data.get("histories", False)), seeds=seeds, reference=ref,
@@ -619,12 +673,13 @@ def _grid_err(err, keys):
     return e
 
 
-def validate_case(case: dict, err):
+def validate_case(case: dict, err, base_dir=None):
     """Build the models of a case; turn their ``ValueError`` into a study error."""
-    from .build import build_models
+    from .build import build_models, inputs_from
 
     try:
-        build_models(case)
+        with inputs_from(base_dir):
+            build_models(case)
     except ValueError as exc:
         msg = str(exc)
         field = msg.split(" ", 1)[0] if " " in msg else None
