@@ -32,14 +32,16 @@ def under_out(out: Path, rel, field="output") -> Path:
     out = Path(out)
     p = out / str(rel)
     root = out.resolve()
-    target = p.resolve()
-    if Path(str(rel)).is_absolute() or (target != root and root not in target.parents):
+    if Path(str(rel)).is_absolute() or ".." in Path(str(rel)).parts:
         raise ValueError(f"{field}: {rel!r} is outside --out {out}")
     q = p
     while q != out and q != q.parent:
         if q.is_symlink():
             raise ValueError(f"{field}: {q} is a symbolic link; outputs are written only as real files")
         q = q.parent
+    target = p.resolve()
+    if target != root and root not in target.parents:
+        raise ValueError(f"{field}: {rel!r} is outside --out {out}")
     return p
 
 

@@ -318,6 +318,20 @@ def _histories_table(hists):
     return pa.concat_tables(hists, promote_options="default") if hists else None
 
 
+def _die_with_parent():
+    """Worker initialiser: on Linux the kernel kills this worker when the study process dies,
+    even by SIGKILL, so no orphan keeps computing (elsewhere a no-op)."""
+    try:
+        import ctypes
+        import signal as _signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, _signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 class _LokyEngine:
     """Batches in worker processes (one worker for ``jobs = 1`` too), so a signal can stop a
     study whatever the kernel is doing: the workers are killed, not asked."""
@@ -326,7 +340,8 @@ class _LokyEngine:
         from joblib.externals.loky import get_reusable_executor
 
         self.n_jobs = n_jobs
-        self.executor = get_reusable_executor(max_workers=n_jobs, timeout=60)
+        self.executor = get_reusable_executor(max_workers=n_jobs, timeout=60,
+                                              initializer=_die_with_parent)
 
     def submit(self, fn, *args):
         return self.executor.submit(fn, *args)
@@ -364,6 +379,43 @@ class _LokyEngine:
         pass
 
 
+def _probe_dask(address: str, timeout: float):
+    """A Dask scheduler greets every TCP connection at once with its handshake (a msgpack map
+    holding ``compression`` and ``python``).  Check that greeting with a plain socket before the
+    client connects, so an address where something else listens (an HTTP server, say) is one
+    line after ``timeout`` s instead of a client that waits forever."""
+    import socket
+
+    if not (address.startswith("tcp://") or "://" not in address):
+        return
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, _, port = hostport.rpartition(":")
+    try:
+        port = int(port)
+    except ValueError:
+        raise RunError(f"--scheduler {address!r}: expected tcp://HOST:PORT") from None
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host.strip("[]"), port), timeout=timeout) as sock:
+            data = b""
+            while b"compression" not in data and len(data) < 4096:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                sock.settimeout(left)
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                data += chunk
+    except socket.timeout:
+        data = b""
+    except OSError as exc:
+        raise RunError(f"cannot reach the Dask scheduler {address!r}: {exc.strerror or exc}") from None
+    if b"compression" not in data:
+        raise RunError(f"{address!r} did not answer as a Dask scheduler within {timeout:g} s "
+                       "(wrong address or protocol?)")
+
+
 class _DaskEngine:
     """Batches on the workers of a Dask cluster (never in the client)."""
 
@@ -377,16 +429,18 @@ class _DaskEngine:
         try:
             if scheduler:
                 self.where = scheduler
-                self.client = distributed.Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S,
-                                                 set_as_default=False)
+                _probe_dask(scheduler, min(DASK_CONNECT_TIMEOUT_S, timeout))
+                self.client = distributed.Client(scheduler, timeout=min(DASK_CONNECT_TIMEOUT_S, timeout))
             else:
                 self.cluster = distributed.LocalCluster(n_workers=n_jobs, threads_per_worker=1,
                                                         processes=True, dashboard_address=None)
                 self.where = self.cluster.scheduler_address
-                self.client = distributed.Client(self.cluster, set_as_default=False)
+                self.client = distributed.Client(self.cluster)
+        except RunError:
+            raise
         except Exception as exc:
             raise RunError(f"cannot reach the Dask scheduler {scheduler!r} within "
-                           f"{DASK_CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: "
+                           f"{min(DASK_CONNECT_TIMEOUT_S, timeout):g} s ({type(exc).__name__}: "
                            f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
         try:
             self.client.wait_for_workers(1, timeout=timeout)
@@ -529,6 +583,8 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
     if batch_size is None:
         batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
     n_jobs = max(1, min(n_jobs, math.ceil(n_pending / batch_size) if n_pending else 1))
+    if backend == "loky" and n_pending <= 16:
+        n_jobs = 1  # one worker starts faster than a pool, and stores a small study in grid order
     input_dir = str(study.base_dir)
 
     def batches():
