@@ -74,6 +74,14 @@ def test_second_writer_refused_naming_pid_then_two_at_once_store_each_run_once(t
     # two runs started together (the second waits for the lock): 24 runs, 24 rows
     cmd = CLI + ["run", str(p), "--out", str(out), "-q", "--wait", "--batch-size", "3"]
     procs = [subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    # a reader meanwhile sees a snapshot: each run at most once, never fewer runs than before
+    seen, store = [], Store(out / "two")
+    while any(pr.poll() is None for pr in procs):
+        df = store.read_summary(current_only=False)
+        assert df.empty or df["run_id"].is_unique
+        seen.append(len(df))
+        time.sleep(0.02)
+    assert seen == sorted(seen)
     errs = [pr.communicate(timeout=120)[1] for pr in procs]
     assert [pr.returncode for pr in procs] == [0, 0], errs
     assert any("24 already stored" in e for e in errs) and any("24 ok" in e for e in errs), errs
@@ -362,11 +370,13 @@ def test_dask_worker_killed_mid_study_every_run_once(tmp_path):
         with distributed.Client(cluster) as c:
             pids = list(c.run(os.getpid).values())
         journal = out / "dk" / "journal.jsonl"
+        at_kill = []
 
         def killer():
             deadline = time.time() + 60
             while time.time() < deadline and not journal.exists():
                 time.sleep(0.02)
+            at_kill.append(len(Store(out / "dk").finished_ids()))
             os.kill(pids[0], signal.SIGKILL)
         t = threading.Thread(target=killer)
         t.start()
@@ -374,12 +384,41 @@ def test_dask_worker_killed_mid_study_every_run_once(tmp_path):
                    cluster.scheduler_address, "--batch-size", "1")
         t.join()
     assert r.exit_code == 0 and "12 ok, 0 failed" in r.output, r.output
+    assert 1 <= at_kill[0] < 12  # the worker died mid-study
     entries = Store(out / "dk").journal()
     ids = [i for e in entries for i in e["ids"]]
     assert len(ids) == 12 and len(set(ids)) == 12  # each run stored exactly once
     df = direct_rows(out / "dk")
     h = pd.read_parquet(out / "dk" / "histories.parquet")
     assert len(df) == 12 and set(h["run_id"]) == set(df["run_id"])
+
+
+def test_dask_all_workers_lost_is_one_line_and_manifest_truthful(tmp_path):
+    import distributed
+
+    p = write(tmp_path, "grid:\n  speed: {linspace: [15.0, 30.0, 40]}\n", name="lost",
+              solver="{dt: 0.0005, modes: 3}")
+    out = tmp_path / "out"
+    journal = out / "lost" / "journal.jsonl"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        def retire():
+            deadline = time.time() + 60
+            while time.time() < deadline and not journal.exists():
+                time.sleep(0.01)
+            cluster.scale(0)
+        t = threading.Thread(target=retire)
+        t.start()
+        t0 = time.time()
+        r = invoke("run", p, "--out", out, "-q", "--backend", "dask", "--scheduler",
+                   cluster.scheduler_address, "--batch-size", "1", "--dask-timeout", "2")
+        took = time.time() - t0
+        t.join()
+    assert r.exit_code == 1 and "all Dask workers" in r.output and len(r.output.strip().splitlines()) == 1, r.output
+    assert took < 30
+    m = Store(out / "lost").read_manifest()
+    n = len(direct_rows(out / "lost"))
+    assert m["status"] == "failed" and m["ok"] == n and m["missing"] == 40 - n and 1 <= n < 40
 
 
 def test_dask_without_workers_or_wrong_protocol_is_one_line(tmp_path):

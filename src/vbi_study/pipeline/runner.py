@@ -457,22 +457,31 @@ class _DaskEngine:
 
         try:
             done, _ = distributed.wait(list(futures), timeout=0.5, return_when="FIRST_COMPLETED")
-        except distributed.TimeoutError:
+        except TimeoutError:
             done = set()
         if not done:
-            n = len(self.client.scheduler_info().get("workers", {}))
-            if n:
-                self.no_workers_since = None
-            elif self.no_workers_since is None:
-                self.no_workers_since = time.monotonic()
-            elif time.monotonic() - self.no_workers_since > self.timeout:
-                raise RunError(f"all Dask workers of {self.where} were lost; none came back within "
-                               f"{self.timeout:g} s")
+            self._check_workers()
         return done
+
+    def _check_workers(self):
+        n = len(self.client.scheduler_info().get("workers", {}))
+        if n:
+            self.no_workers_since = None
+        elif self.no_workers_since is None:
+            self.no_workers_since = time.monotonic()
+        elif time.monotonic() - self.no_workers_since > self.timeout:
+            raise RunError(f"all Dask workers of {self.where} were lost; none came back within "
+                           f"{self.timeout:g} s")
 
     def result(self, fut, batch, histories, input_dir):
         try:
-            return fut.result()
+            while True:  # a finished result held by a worker that is lost is computed again
+                try:
+                    return fut.result(timeout=0.5)
+                except TimeoutError:
+                    self._check_workers()
+        except RunError:
+            raise
         except Exception as exc:  # e.g. KilledWorker: the batch's runs are failed, the rest go on
             out = []
             for rid, case, gcols in batch:

@@ -407,33 +407,31 @@ class Store:
         return removed
 
     def adopt_legacy(self):
-        """A store written before the journal: list its parts (each summary part one batch,
-        each histories part one batch) so they stay readable."""
+        """A store written before the journal: list its parts as they are (each summary part
+        one batch, each histories part one batch) so they stay readable.  New parts are named
+        after batch numbers above every legacy part's number, so no name clashes."""
         if self.journal_path.exists():
             return
         sums = sorted(self.summary_dir.glob("part-*.parquet")) if self.summary_dir.is_dir() else []
         hists = sorted(self.histories_dir.glob("part-*.parquet")) if self.histories_dir.is_dir() else []
-        k = 0
+        highest = max((int(p.stem.split("-")[1]) for p in sums + hists if p.stem.split("-")[1].isdigit()),
+                      default=-1)
+        k = highest + 1  # batch numbers start above the legacy names
         for p in sums + hists:
             is_sum = p.parent == self.summary_dir
-            new = f"part-{k:06d}.parquet"
-            target = p.parent / new
-            if target != p:
-                if target.exists():  # numbers clash between the two folders: move aside first
-                    continue
-                os.replace(p, target)
-            size, digest = _file_digest(target)
+            size, digest = _file_digest(p)
             if is_sum:
-                t = pq.read_table(target, columns=["run_id", "status"])
+                t = pq.read_table(p, columns=["run_id", "status"])
                 ids, st = t.column("run_id").to_pylist(), t.column("status").to_pylist()
-                entry = {"op": "add", "batch": k, "summary": new, "histories": None, "ids": ids,
+                entry = {"op": "add", "batch": k, "summary": p.name, "histories": None, "ids": ids,
                          "ok": [i for i, s in zip(ids, st) if s == "ok"], "hist_ids": []}
             else:
-                ids = sorted(set(pq.read_table(target, columns=["run_id"]).column("run_id").to_pylist()))
-                entry = {"op": "add", "batch": k, "summary": None, "histories": new, "ids": [], "ok": [],
+                ids = sorted(set(pq.read_table(p, columns=["run_id"]).column("run_id").to_pylist()))
+                entry = {"op": "add", "batch": k, "summary": None, "histories": p.name, "ids": [], "ok": [],
                          "hist_ids": ids}
-            entry["files"] = {str(target.relative_to(self.root)): {"size": size, "sha256": digest}}
+            entry["files"] = {str(p.relative_to(self.root)): {"size": size, "sha256": digest}}
             entry["replaces"] = []
+            entry["legacy"] = True
             self._append_journal(entry)
             k += 1
 
@@ -474,16 +472,23 @@ class Store:
                 where[rid] = k
         return where
 
-    def _read_part(self, rel: str, columns=None, filters=None):
+    def _read_part(self, rel: str, columns=None, filters=None, info=None):
+        """Read one listed part; with ``info`` (its journal record) its size and SHA-256 are
+        checked first, so a changed byte is named instead of read as data."""
         p = self.root / rel
+        hint = "; `vbi-study run STUDY --repair` sets its runs aside and computes them again"
+        if info is not None:
+            size, digest = _file_digest(p)  # FileNotFoundError: a writer replaced it, retried
+            if size != info["size"] or digest != info["sha256"]:
+                raise StoreError(f"{p}: damaged part ({size} bytes, SHA-256 differs from the one "
+                                 f"written){hint}")
         try:
             return pq.read_table(p, columns=columns, filters=filters)
         except FileNotFoundError:
             raise
         except (OSError, pa.ArrowException) as exc:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise StoreError(f"{p}: damaged part ({msg}); `vbi-study run STUDY --repair` sets its runs "
-                             "aside and computes them again") from None
+            raise StoreError(f"{p}: damaged part ({msg}){hint}") from None
 
     def _snapshot(self, fn):
         """Retry ``fn(live)`` when a writer removed a part between reading the journal and it."""
@@ -513,7 +518,8 @@ class Store:
                     e = live[k]
                     if not e.get("summary"):
                         continue
-                    t = self._read_part(f"summary.parquet/{e['summary']}", columns).to_pandas()
+                    rel = f"summary.parquet/{e['summary']}"
+                    t = self._read_part(rel, columns, info=e["files"].get(rel)).to_pandas()
                     if "run_id" in t:
                         t = t[[chosen.get(r) == k for r in t["run_id"]]]
                     frames.append(t)
@@ -543,8 +549,8 @@ class Store:
                        and chosen.get(r, k) == k]
                 if not ids:
                     continue
-                t = self._read_part(f"histories.parquet/{e['histories']}",
-                                    filters=[("run_id", "in", ids)]).to_pandas()
+                rel = f"histories.parquet/{e['histories']}"
+                t = self._read_part(rel, filters=[("run_id", "in", ids)], info=e["files"].get(rel)).to_pandas()
                 frames.append(t)
             return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
         return self._snapshot(read)
