@@ -150,6 +150,14 @@ def test_damaged_parts_named_in_one_line_and_repaired(tmp_path):
     assert invoke("run", p, "--out", out, "-q", "--batch-size", "1").exit_code == 0
     root = out / "dmg"
     before = direct_rows(root).set_index("speed")["bridge_mid_disp_max"]
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    s0 = root / "summary.parquet" / "part-000000.parquet"
+    t = pq.read_table(s0)  # a valid Parquet file with one number changed: only its hash tells
+    i = t.schema.get_field_index("bridge_mid_disp_max")
+    t = t.set_column(i, "bridge_mid_disp_max", pa.array([1.0]))
+    pq.write_table(t, s0)
     s1 = root / "summary.parquet" / "part-000001.parquet"
     data = bytearray(s1.read_bytes())
     data[len(data) // 3] ^= 0xFF  # one flipped byte
@@ -157,12 +165,12 @@ def test_damaged_parts_named_in_one_line_and_repaired(tmp_path):
     h2 = root / "histories.parquet" / "part-000002.parquet"
     h2.write_bytes(h2.read_bytes()[:-100])  # truncated
     r = subprocess.run(CLI + ["table", str(root), "--by", "speed"], capture_output=True, text=True)
-    assert r.returncode == 2 and str(s1) in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert r.returncode == 2 and str(s0) in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     r = invoke("run", p, "--out", out, "-q")
     assert r.exit_code == 1 and "part-00000" in r.output and "--repair" in r.output
     assert len(r.output.strip().splitlines()) == 1
     r = invoke("run", p, "--out", out, "-q", "--repair")
-    assert r.exit_code == 0 and "2 ok, 0 failed, 1 already stored" in r.output, r.output
+    assert r.exit_code == 0 and "3 ok, 0 failed, 0 already stored" in r.output, r.output
     df = direct_rows(root).set_index("speed")
     assert len(df) == 3 and df.index.is_unique
     # the rerun gives the same numbers as the undamaged first run (deterministic kernel)
@@ -170,6 +178,7 @@ def test_damaged_parts_named_in_one_line_and_repaired(tmp_path):
     h = pd.read_parquet(root / "histories.parquet")
     assert set(h["run_id"]) == set(df["run_id"]) and not h.duplicated(["run_id", "t"]).any()
     assert sorted(p.name for p in (root / "damaged").iterdir()) == [
+        "batch-000000-histories.parquet-part-000000.parquet", "batch-000000-summary.parquet-part-000000.parquet",
         "batch-000001-histories.parquet-part-000001.parquet", "batch-000001-summary.parquet-part-000001.parquet",
         "batch-000002-histories.parquet-part-000002.parquet", "batch-000002-summary.parquet-part-000002.parquet"]
 
@@ -273,12 +282,14 @@ def test_histories_false_to_true_recomputes_with_histories(tmp_path):
     out = tmp_path / "out"
     p = write(tmp_path, "grid:\n  solver.modes: [1, 3]\n", name="hf")
     assert invoke("run", p, "--out", out, "-q").exit_code == 0
+    first = set(direct_rows(out / "hf")["run_id"])
     p = write(tmp_path, "histories: true\ngrid:\n  solver.modes: [1, 3]\n", name="hf")
     r = invoke("run", p, "--out", out, "-q")
     assert r.exit_code == 0 and "2 ok, 0 failed, 0 already stored" in r.output, r.output
     df = Store(out / "hf").read_summary()
     h = pd.read_parquet(out / "hf" / "histories.parquet")
     assert len(df) == 2 and set(h["run_id"]) == set(df["run_id"])
+    assert first.isdisjoint(df["run_id"])  # what is recorded is part of the run identity
     # 27.78 m/s over 20 m + car length 18.5 m at dt 0.005: 277 steps + the first sample
     assert h.groupby("run_id").size().tolist() == [len(h) // 2] * 2
     assert invoke("plot", out / "hf", "-o", tmp_path / "x.png").exit_code == 0
@@ -532,6 +543,8 @@ def test_read_only_out_is_one_line(tmp_path):
         ro.chmod(0o555)
         mounted = False
     try:
+        if os.geteuid() == 0 and not mounted:  # root ignores modes; make the folder creation fail instead
+            (ro / "ro").write_text("a file where the store's folder would go")
         r = invoke("run", p, "--out", ro, "-q")
         assert r.exit_code == 1 and "cannot write" in r.output and len(r.output.strip().splitlines()) == 1, r.output
     finally:
