@@ -378,8 +378,9 @@ def test_dask_worker_killed_mid_study_every_run_once(tmp_path):
     out = tmp_path / "out"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
-        with distributed.Client(cluster) as c:
-            pids = list(c.run(os.getpid).values())
+        c = distributed.Client(cluster)
+        pids = list(c.run(os.getpid).values())
+        workers = set(c.scheduler_info()["workers"])
         journal = out / "dk" / "journal.jsonl"
         at_kill = []
 
@@ -391,9 +392,14 @@ def test_dask_worker_killed_mid_study_every_run_once(tmp_path):
             os.kill(pids[0], signal.SIGKILL)
         t = threading.Thread(target=killer)
         t.start()
-        r = invoke("run", p, "--out", out, "-q", "--backend", "dask", "--scheduler",
-                   cluster.scheduler_address, "--batch-size", "1")
+        with distributed.get_task_stream(client=c) as stream:
+            r = invoke("run", p, "--out", out, "-q", "--backend", "dask", "--scheduler",
+                       cluster.scheduler_address, "--batch-size", "1")
         t.join()
+        c.close()
+    # every batch ran on a worker of the cluster (the scheduler's record), none in the client
+    ran = [task["worker"] for task in stream.data if task["key"].startswith("execute_batch")]
+    assert len(ran) >= 12 and set(ran) <= workers
     assert r.exit_code == 0 and "12 ok, 0 failed" in r.output, r.output
     assert 1 <= at_kill[0] < 12  # the worker died mid-study
     entries = Store(out / "dk").journal()

@@ -219,7 +219,7 @@ def critical_histories(study_path, out, arg, jobs):
             break
         if all(str(row.get(k.replace(".", "_"))) == str(v) for k, v in gv.items() if k != "speed"):
             c = dict(case, speed=float(row["speed"]))
-            if run_id(c) == row["run_id"]:
+            if run_id(c, study.histories) == row["run_id"]:
                 chosen = (row["run_id"], dict(gv, speed=float(row["speed"])), c)
                 break
     if chosen is None:

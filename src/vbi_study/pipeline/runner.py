@@ -332,6 +332,25 @@ def _die_with_parent():
         pass
 
 
+def _warm():
+    import pyarrow  # noqa: F401
+    import vbi_study.batch  # noqa: F401  (the compiled kernels load from numba's cache)
+    import vbi_study.simulation  # noqa: F401
+
+    return os.getpid()
+
+
+def prestart():
+    """Start the worker process (and its imports) while the study is still being read; the
+    study then runs on it without waiting (about a second saved on small studies)."""
+    from joblib.externals.loky import get_reusable_executor
+    from joblib.externals.loky import reusable_executor
+
+    if getattr(reusable_executor, "_executor", None) is not None:
+        return  # workers already up (a library caller running several studies)
+    get_reusable_executor(max_workers=1, timeout=60, initializer=_die_with_parent).submit(_warm)
+
+
 class _LokyEngine:
     """Batches in worker processes (one worker for ``jobs = 1`` too), so a signal can stop a
     study whatever the kernel is doing: the workers are killed, not asked."""
@@ -491,6 +510,12 @@ class _DaskEngine:
             return out
 
     def abort(self):
+        import logging
+
+        # the study stops here with one line; Dask's own complaints about the abandoned
+        # transfers (asyncio "Task exception was never retrieved", gathers rescheduled) are noise
+        for name in ("distributed", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
         self.close()
 
     def close(self):
