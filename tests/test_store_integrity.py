@@ -259,10 +259,35 @@ def test_changed_csv_recomputes_and_paths_resolve_from_the_study_file(tmp_path, 
     r = invoke("run", p, "--out", out, "-q")
     assert r.exit_code == 0 and "1 ok, 0 failed, 0 already stored" in r.output, r.output
     now = Store(out / "csv").read_summary().iloc[0]
-    # moving forces on a linear beam: doubling every load doubles the deflection (observed ratio
-    # 2 to 1e-15; margin 1e-9)
+    # moving forces on a linear beam: doubling every load doubles the deflection (observed ratio - 2 = 0.0
+    # exactly; margin 1e-9)
     assert now["bridge_mid_disp_max"] / first["bridge_mid_disp_max"] == pytest.approx(2.0, rel=1e-9)
     assert now["run_id"] != first["run_id"]
+
+
+def test_profile_csv_resolves_from_the_study_file_and_its_contents_enter_the_id(tmp_path, monkeypatch):
+    sub = tmp_path / "studies"
+    sub.mkdir()
+    xs = [-30.0 + 0.5 * i for i in range(141)]  # -30 .. 40 m covers the approach and the span
+    (sub / "r.csv").write_text("x,r\n" + "".join(f"{x},0.0\n" for x in xs))
+    p = sub / "p.yaml"
+    p.write_text(BASE.format(name="prof") + "irregularity: {kind: profile-csv, path: r.csv}\n")
+    q = sub / "smooth.yaml"
+    q.write_text(BASE.format(name="smooth"))
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    assert invoke("run", p, "--out", out, "-q").exit_code == 0
+    assert invoke("run", q, "--out", out, "-q").exit_code == 0
+    flat = Store(out / "prof").read_summary().iloc[0]
+    smooth = Store(out / "smooth").read_summary().iloc[0]
+    # a profile of zeros is the smooth surface (other code path; observed difference 0.0, margin 1e-12)
+    assert flat["bridge_mid_disp_max"] == pytest.approx(smooth["bridge_mid_disp_max"], rel=1e-12)
+    (sub / "r.csv").write_text("x,r\n" + "".join(f"{x},{1e-3 if 9.0 <= x <= 11.0 else 0.0}\n" for x in xs))
+    r = invoke("run", p, "--out", out, "-q")
+    assert r.exit_code == 0 and "1 ok, 0 failed, 0 already stored" in r.output, r.output
+    bumped = Store(out / "prof").read_summary().iloc[0]
+    assert bumped["run_id"] != flat["run_id"] and bumped["irregularity_path"] == "r.csv"
+    assert abs(bumped["contact_force_w1_min"] - flat["contact_force_w1_min"]) > 1.0  # [N]: the bump acts
 
 
 def test_fifo_input_refused_at_once_with_one_line(tmp_path):

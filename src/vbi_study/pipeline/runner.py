@@ -359,8 +359,10 @@ class _LokyEngine:
         from joblib.externals.loky import get_reusable_executor
 
         self.n_jobs = n_jobs
-        self.executor = get_reusable_executor(max_workers=n_jobs, timeout=60,
-                                              initializer=_die_with_parent)
+        with warnings.catch_warnings():  # resizing the pre-started worker waits for its imports
+            warnings.simplefilter("ignore", UserWarning)
+            self.executor = get_reusable_executor(max_workers=n_jobs, timeout=60,
+                                                  initializer=_die_with_parent)
 
     def submit(self, fn, *args):
         return self.executor.submit(fn, *args)

@@ -21,6 +21,12 @@ The store never lies:
   ``run`` refuses a damaged store with one line naming the part, and ``run --repair`` sets the
   damaged batches aside (``damaged/``) so their runs are computed again.
 
+``manifest.json`` says what the last run did: ``status`` is ``complete`` (every run of the study
+has a row, ok or failed), ``interrupted`` (Ctrl-C, SIGTERM, or a writer that died: a ``running``
+manifest whose lock nobody holds reads as interrupted) or ``failed`` (the run stopped on an error,
+given in ``error``: a full disk, a lost Dask cluster); ``ok``, ``failed`` and ``missing`` count the
+study's runs as the store holds them.
+
 Files are created with mode ``0666 & ~umask``.  Every part's key-value metadata carries the
 study's SHA-256 and a bounded excerpt of its text; the full text is written once, in the
 manifest.
@@ -28,7 +34,6 @@ manifest.
 
 from __future__ import annotations
 
-import errno
 import fcntl
 import hashlib
 import json
