@@ -253,7 +253,16 @@ class Store:
         except OSError as exc:
             raise StoreError(f"cannot write to {exc.filename or self.root}: {exc.strerror}") from None
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            # a reader asking whether a writer is alive holds a shared lock for a moment: retry
+            # briefly before refusing
+            for attempt in range(10):
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+                    break
+                except BlockingIOError:
+                    if attempt == 9 or os.pread(fd, 64, 0).strip():
+                        raise
+                    time.sleep(0.02)
         except BlockingIOError:
             holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
             os.close(fd)
