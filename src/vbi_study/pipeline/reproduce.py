@@ -26,6 +26,25 @@ def _steps(pipeline_file):
     return p, steps
 
 
+def under_out(out: Path, rel, field="output") -> Path:
+    """``out / rel`` when it stays inside ``out`` (after resolving ``..`` and symbolic links) and
+    is not itself a symbolic link; otherwise a ValueError naming the step's field."""
+    out = Path(out)
+    p = out / str(rel)
+    root = out.resolve()
+    if Path(str(rel)).is_absolute() or ".." in Path(str(rel)).parts:
+        raise ValueError(f"{field}: {rel!r} is outside --out {out}")
+    q = p
+    while q != out and q != q.parent:
+        if q.is_symlink():
+            raise ValueError(f"{field}: {q} is a symbolic link; outputs are written only as real files")
+        q = q.parent
+    target = p.resolve()
+    if target != root and root not in target.parents:
+        raise ValueError(f"{field}: {rel!r} is outside --out {out}")
+    return p
+
+
 def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
     """Yield a log line per step."""
     p, steps = _steps(pipeline_file)
@@ -48,18 +67,18 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
                              warning_counts(stored[stored["status"] == "ok"] if not stored.empty else stored).items())
             yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored{warned}"
         elif kind == "table":
-            df = load_summary(out / arg["result"])
+            df = load_summary(under_out(out, arg["result"], "result"))
             ref = read_reference(arg["reference"]) if arg.get("reference") else None
             t = build_table(df, arg["by"], reference=ref, reference_label=reference_label(arg.get("reference")))
             tables[arg["result"]] = t
-            stem = out / arg["output"]
+            stem = under_out(out, arg["output"])
             atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
             atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", arg["by"]).encode())
             yield f"table {arg['result']} -> {stem}.md/.csv"
         elif kind == "figure":
             from .plots import histories
 
-            path = histories(out / arg["result"], arg.get("run"), arg["channels"], out / arg["output"],
+            path = histories(under_out(out, arg["result"], "result"), arg.get("run"), arg["channels"], under_out(out, arg["output"]),
                              title=arg.get("title"))
             history_data(out / arg["result"], arg.get("run"), arg["channels"], out / arg["output"])
             yield f"figure -> {path} (+ .csv)"
@@ -67,19 +86,19 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             from .store import Store
             from .sweeps import design_check, render_check
 
-            df = load_summary(out / arg["result"])
-            manifest = Store(out / arg["result"]).read_manifest()
+            df = load_summary(under_out(out, arg["result"], "result"))
+            manifest = Store(under_out(out, arg["result"], "result")).read_manifest()
             t = design_check(df, manifest, manifest.get("base_case", {}))
             checks[arg["result"]] = (t, manifest)
-            stem = out / arg["output"]
+            stem = under_out(out, arg["output"])
             atomic_write_bytes(stem.with_suffix(".md"), render_check(t, "markdown").encode())
             atomic_write_bytes(stem.with_suffix(".csv"), render_check(t, "csv").encode())
             yield f"check {arg['result']} -> {stem}.md/.csv"
         elif kind == "stats-table":
-            df = load_summary(out / arg["result"], arg.get("where"))
+            df = load_summary(under_out(out, arg["result"], "result"), arg.get("where"))
             metrics = tuple(arg.get("metrics", METRICS))
             t = build_table(df, arg["by"], metrics)
-            stem = out / arg["output"]
+            stem = under_out(out, arg["output"])
             atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
             atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", arg["by"]).encode())
             yield f"stats table {arg['result']} -> {stem}.md/.csv"
@@ -87,15 +106,16 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             from .plots import ENVELOPE_METRICS_TEXT, envelopes
 
             metrics = arg.get("metrics", ENVELOPE_METRICS_TEXT.split(","))
-            path = envelopes(out / arg["result"], metrics, out / arg["output"], title=arg.get("title"))
-            envelope_data(out / arg["result"], metrics, out / arg["output"])
+            result = under_out(out, arg["result"], "result")
+            path = envelopes(result, metrics, under_out(out, arg["output"]), title=arg.get("title"))
+            envelope_data(result, metrics, under_out(out, arg["output"]))
             yield f"envelope -> {path} (+ .csv)"
         elif kind == "critical":
             path = critical_histories(base / arg["study"], out, arg, jobs)
             yield f"critical-speed histories -> {path}"
         elif kind == "design-report":
             text = design_report(checks, arg)
-            atomic_write_bytes(out / arg["output"], text.encode())
+            atomic_write_bytes(under_out(out, arg["output"]), text.encode())
             yield f"design report -> {out / arg['output']}"
         elif kind == "report":
             from .report import write_report
@@ -104,7 +124,7 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             yield f"report -> {path}"
         elif kind == "comparison":
             text = comparison_report(tables, out=out, peer=arg.get("peer"))
-            atomic_write_bytes(out / arg["output"], text.encode())
+            atomic_write_bytes(under_out(out, arg["output"]), text.encode())
             yield f"comparison -> {out / arg['output']}"
         else:
             raise ValueError(f"{p}: steps[{i}]: unknown step {kind!r}")
@@ -394,7 +414,7 @@ def critical_histories(study_path, out, arg, jobs):
             break
         if all(str(row.get(k.replace(".", "_"))) == str(v) for k, v in gv.items() if k != "speed"):
             c = dict(case, speed=float(row["speed"]))
-            if run_id(c) == row["run_id"]:
+            if run_id(c, study.histories) == row["run_id"]:
                 chosen = (row["run_id"], dict(gv, speed=float(row["speed"])), c)
                 break
     if chosen is None:
@@ -407,8 +427,8 @@ def critical_histories(study_path, out, arg, jobs):
     title = arg.get("title") or (f"{study.name}: histories at the critical speed "
                                  f"{float(row['speed']):.2f} m/s (max {arg['metric']})")
     channels = arg.get("channels", ["bridge_mid_disp", "bridge_mid_acc"])
-    history_data(out / crit.name, chosen[0], channels, out / arg["output"])
-    return histories(out / crit.name, chosen[0], channels, out / arg["output"], title=title)
+    history_data(out / crit.name, chosen[0], channels, under_out(out, arg["output"]))
+    return histories(out / crit.name, chosen[0], channels, under_out(out, arg["output"]), title=title)
 
 
 def _fmt_num(x, digits=3) -> str:
