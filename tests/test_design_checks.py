@@ -194,25 +194,23 @@ def test_across_seeds_aligns_unsorted_rows():
 
 
 def test_check_reports_failed_runs(tmp_path):
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    res = run(tmp_path, "partial", "{kind: moving-force, axles: [{offset: 0, load: 1.0e3}]}")
-
-    def mark_failed(count):
-        """Mark the first ``count`` stored runs as failed (as a run that raised is stored)."""
-        left = count
-        for part in sorted(res.joinpath("summary.parquet").glob("*.parquet")):
-            t = pq.read_table(part)
-            status = t.column("status").to_pylist()
-            for i in range(len(status)):
-                if left > 0:
-                    status[i], left = "failed", left - 1
-            pq.write_table(t.set_column(t.column_names.index("status"), "status", pa.array(status)), part)
-
-    mark_failed(1)
-    r = CliRunner().invoke(main, ["check", str(res), "--format", "csv"])
-    assert r.exit_code == 1 and "incomplete" in r.output and "failed_runs" in r.output, r.output
-    mark_failed(3)
-    r = CliRunner().invoke(main, ["check", str(res)])
+    """A curve with failed runs is 'incomplete' (exit 1), even when none of its runs succeeded;
+    a store without any successful run is one line, exit 2.  (solver.modes = 1e6 cannot be
+    allocated: the run fails with MemoryError and is stored as failed.)"""
+    base = "{kind: moving-force, axles: [{offset: 0, load: 1.0e3}]}"
+    p = tmp_path / "partial.yaml"
+    p.write_text(STUDY.format(name="partial", vehicle=base, extra="").replace(
+        "grid:\n", "grid:\n  solver.modes: [2, 1000000]\n"))
+    r = CliRunner().invoke(main, ["run", str(p), "--out", str(tmp_path / "out"), "-q", "-j", "1"])
+    assert r.exit_code == 1, r.output
+    r = CliRunner().invoke(main, ["check", str(tmp_path / "out" / "partial"), "--format", "csv"])
+    table = pd.read_csv(__import__("io").StringIO(r.output.split("vbi-study:")[0]))
+    assert r.exit_code == 1, r.output
+    row = table.set_index("solver_modes").loc[1000000]
+    assert row["result"] == "incomplete" and row["failed_runs"] == 3
+    assert table.set_index("solver_modes").loc[2, "result"] == "pass"
+    p2 = tmp_path / "none.yaml"
+    p2.write_text(STUDY.format(name="none", vehicle=base, extra="").replace("modes: 2}", "modes: 1000000}"))
+    CliRunner().invoke(main, ["run", str(p2), "--out", str(tmp_path / "out"), "-q", "-j", "1"])
+    r = CliRunner().invoke(main, ["check", str(tmp_path / "out" / "none")])
     assert r.exit_code == 2 and "no successful runs" in r.output and "Traceback" not in r.output, r.output

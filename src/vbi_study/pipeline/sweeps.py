@@ -77,7 +77,7 @@ def refinement_cases(study, summary: pd.DataFrame):
                 if not v_lo <= speed <= v_hi:  # refine inside the swept range only
                     continue
                 case = dict(case0, speed=speed)
-                rid = run_id(case)
+                rid = run_id(case, study.histories)
                 if rid not in present and rid not in extra:
                     extra[rid] = (rid, dict(gv0, speed=speed), case)
     return list(extra.values())
@@ -151,8 +151,11 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
         raise ValueError(f"no successful runs to check ({len(df)} runs, none ok)")
     cols = group_columns(manifest.get("grid_keys", []))
     seeds = "irregularity_seed" in ok and ok["irregularity_seed"].nunique() > 1
-    failed = {key: len(g) for key, g in _groups(df[df["status"] != "ok"], cols)} if (df["status"] != "ok").any() else {}
-    rows = []
+    bad = df[df["status"] != "ok"]
+    failed = {key: len(g) for key, g in _groups(bad, cols)} if len(bad) else {}
+    ok_keys = {key for key, _ in _groups(ok, cols)}
+    rows = [{**dict(zip(cols, key)), "failed_runs": n, "result": "incomplete"}  # no run of it succeeded
+            for key, n in failed.items() if key not in ok_keys]
     for key, raw in _groups(ok, cols):
         g = across_seeds(raw, stat, CHECK_METRICS) if seeds else raw
         rec = dict(zip(cols, key))
@@ -197,7 +200,10 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
             rec["failed_runs"] = failed.get(key, 0)
         rec["result"] = "FAIL" if (not chk["pass"] or lost) else ("incomplete" if failed.get(key) else "pass")
         rows.append(rec)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    if "failed_runs" in table:  # curves without a successful run first, then in key order
+        table["failed_runs"] = table["failed_runs"].fillna(0).astype(int)
+    return table
 
 
 def check_failed(table: pd.DataFrame) -> bool:
