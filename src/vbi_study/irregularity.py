@@ -127,8 +127,8 @@ class SampledProfile:
 
     @property
     def support_start(self) -> float:
-        """First sample [m]; the profile is zero before it."""
-        return float(self.x[0])
+        """First sample [m]: the profile is zero before it (``inf`` when every sample is zero)."""
+        return float(self.x[0]) if np.any(self.r != 0.0) else np.inf
 
 
 #: Values stored per node of a :class:`TabulatedProfile`: r, r', r'', r'''.
