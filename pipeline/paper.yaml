@@ -16,3 +16,5 @@ steps:
   - figure: {result: paper-section4, channels: [bridge_mid_disp], output: figures/fig5-midspan-displacement.png, title: "Fig. 5: vertical displacement of the midpoint of the beam"}
   - figure: {result: paper-section4, channels: [bridge_mid_acc], output: figures/fig6-midspan-acceleration.png, title: "Fig. 6: vertical acceleration of the midpoint of the beam"}
   - comparison: {output: comparison.md, peer: {result: paper-ttb2d-compare, table: ttb2d-paper-car}}
+  - report: {result: paper-table1, output: reports/paper-table1.html}
+  - report: {result: paper-table2, output: reports/paper-table2.html}

@@ -125,10 +125,10 @@ def run(study, out, jobs, backend, scheduler, force, quiet, batch_size):
 
     stored = Store(dest).read_summary(columns=["run_id", "status", "warnings"])
     inline, firsts = _warnings_text(stored[stored["status"] == "ok"] if not stored.empty else stored)
-    click.echo(f"{s.name}: {res.ok} ok, {res.failed} failed, {res.skipped} already stored "
-               f"({res.total} runs{inline}) in {res.wall_s:.2f} s -> {dest}", err=True)
+    _info(f"{s.name}: {res.ok} ok, {res.failed} failed, {res.skipped} already stored "
+          f"({res.total} runs{inline}) in {res.wall_s:.2f} s -> {dest}")  # the group's -q: errors only
     for line in firsts:
-        click.echo(line, err=True)
+        _info(line)
     for e in res.errors:
         click.echo(f"  failed {e}", err=True)
     if res.interrupted:
@@ -203,6 +203,32 @@ def _where(pairs):
     return out
 
 
+def _percentiles(text):
+    """``--percentiles 5,50,95`` as floats in [0, 100]; anything else fails in one line naming the option."""
+    out = []
+    for p in text.split(","):
+        if not p.strip():
+            continue
+        try:
+            x = float(p)
+        except ValueError:
+            _fail(f"--percentiles: {p.strip()!r} is not a number (expected e.g. 5,50,95)")
+        if not 0.0 <= x <= 100.0:
+            _fail(f"--percentiles: {p.strip()} is outside 0 ... 100")
+        out.append(x)
+    if not out:
+        _fail("--percentiles: no percentile given (expected e.g. 5,50,95)")
+    return tuple(out)
+
+
+def _channel_list(text):
+    """Comma-separated history channels; empty names (a trailing comma) are ignored."""
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    if not names:
+        _fail("--channels: no channel given")
+    return names
+
+
 def _metric_list(text, what="--metrics"):
     """Comma-separated metric names, each checked with a "did you mean" hint."""
     from ..metrics import METRIC_INFO
@@ -237,7 +263,8 @@ def table(result, by, fmt, reference, where, metrics, percentiles):
     from .store import Store
     from .tables import build_table, load_summary, read_reference, reference_label, render
 
-    mlist = tuple(_metric_list(metrics)) if metrics else METRICS
+    mlist = tuple(_metric_list(metrics)) if metrics is not None else METRICS  # "" fails, not the default
+    pct = _percentiles(percentiles)
     try:
         df = load_summary(result, _where(where))
         by = resolve(by, df.columns, "--by")
@@ -245,7 +272,6 @@ def table(result, by, fmt, reference, where, metrics, percentiles):
             ref_spec = (Store(Path(result)).read_manifest().get("reference") or {})
             reference = ref_spec.get("table")
         ref = read_reference(reference) if reference else None
-        pct = tuple(float(p) for p in percentiles.split(",") if p.strip())
         click.echo(render(build_table(df, by, mlist, reference=ref, percentiles=pct,
                                       reference_label=reference_label(reference)), fmt, by), nl=False)
     except ValueError as exc:
@@ -281,17 +307,17 @@ def plot(result, run_id, channels, x, y, where, hue, style, col, row, envelope, 
 
     try:
         if envelope:
-            metrics = _metric_list(y or plots.ENVELOPE_METRICS_TEXT, "--y")
+            metrics = _metric_list(plots.ENVELOPE_METRICS_TEXT if y is None else y, "--y")
             if where or hue or style or col or row:
                 _fail("--envelope takes none of --where, --hue, --style, --col, --row")
             statistic([0.0], stat)  # an unknown --stat fails here, in one line
             path = plots.envelopes(result, metrics, output, stat=stat)
         elif x:
-            metrics = _metric_list(y or "bridge_mid_disp_max", "--y")
+            metrics = _metric_list("bridge_mid_disp_max" if y is None else y, "--y")
             path = plots.metric_curves(result, x, metrics, hue, output, where=_where(where), style=style,
                                        col=col, row=row)
         else:
-            path = plots.histories(result, run_id, [c.strip() for c in channels.split(",")], output)
+            path = plots.histories(result, run_id, _channel_list(channels), output)
     except ValueError as exc:
         _fail(str(exc))
     click.echo(str(path))

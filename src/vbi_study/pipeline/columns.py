@@ -234,3 +234,49 @@ def warning_counts(df) -> dict:
             n, first = out.get(kind, (0, msg))
             out[kind] = (n + 1, first)
     return out
+
+
+def is_section(values) -> bool:
+    """True when a column holds whole study sections (dicts, lists or their JSON text), as a grid
+    over ``irregularity:`` or ``vehicle:`` stores them."""
+    for v in values:
+        if isinstance(v, (dict, list, tuple)):
+            return True
+        if isinstance(v, str) and v[:1] in "{[" and v[-1:] in "}]":
+            return True
+    return False
+
+
+def _varies(series) -> bool:
+    return series.astype(str).nunique(dropna=False) > 1
+
+
+def leaf_columns(df, column: str, minimal: bool = False) -> list[str]:
+    """The parameter columns of the section ``column`` (``irregularity`` -> ``irregularity_kind``,
+    ``irregularity_length``, ...) that vary over ``df``'s rows.  With ``minimal``, leaves whose
+    value follows from the other kept leaves are dropped (``irregularity_kind`` when the lengths
+    already tell the smooth run from the dips), keeping at least one."""
+    skip = set(METRIC_INFO) | set(RUN_COLUMNS)
+    out = [c for c in df.columns if c.startswith(column + "_") and c not in skip and not is_section(df[c])
+           and _varies(df[c])]
+    out.sort(key=lambda c: c != column + "_kind")  # the kind first: it names the rest
+    if minimal:
+        for c in reversed(list(out)):
+            rest = [o for o in out if o != c]
+            if rest and (df.astype({o: str for o in rest + [c]}).groupby(rest)[c].nunique() <= 1).all():
+                out = rest
+    return out
+
+
+def scalar_columns(df, columns, minimal: bool = False) -> list[str]:
+    """``columns`` with each section-valued one replaced by its varying :func:`leaf_columns`
+    (a section column without leaf columns is left out)."""
+    out = []
+    for c in columns:
+        if c not in df.columns:
+            continue
+        if is_section(df[c]):
+            out += [leaf for leaf in leaf_columns(df, c, minimal) if leaf not in out]
+        elif c not in out:
+            out.append(c)
+    return out

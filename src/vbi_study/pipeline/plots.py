@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
 
-from .columns import info, label, pretty_unit, resolve
+from .columns import info, is_section, label, leaf_columns, pretty_unit, resolve, scalar_columns
 from .store import Store
 
 #: Pretty names of the history channels (the units come from ``vbi_study.metrics``).
@@ -86,21 +87,64 @@ def _fmt_value(v):
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
+def level_label(column, value, kind=None) -> str:
+    """Legend / facet text of one value of ``column``: as :func:`tables.column_label` (a missing
+    irregularity leaf is named by the irregularity ``kind``, any other missing value "n/a")."""
+    from .tables import column_label
+
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return str(kind) if kind and column.startswith("irregularity") else "n/a"
+    return column_label(value)
+
+
+def _levels(df, column):
+    """(label of each row, labels in order): numbers ascending, missing values (NaN) as their own
+    level after them."""
+    kinds = df["irregularity_kind"] if "irregularity_kind" in df else pd.Series(None, index=df.index)
+    labels = pd.Series([level_label(column, v, k) for v, k in zip(df[column], kinds)], index=df.index)
+    col = df[column]
+    num = pd.to_numeric(col, errors="coerce") if not pd.api.types.is_bool_dtype(col) else col.astype(float)
+    numeric = num.notna() | col.isna()
+    if numeric.all():
+        order = df.assign(_k=num).sort_values("_k", na_position="last", kind="stable").index
+    else:
+        order = df.assign(_k=col.astype(str)).sort_values("_k", kind="stable").index
+    return labels, list(dict.fromkeys(labels[order]))
+
+
+def _scalar(df, column, option):
+    """``column`` itself, or a one-line error naming the keys of a section-valued column."""
+    if column and is_section(df[column]):
+        leaves = leaf_columns(df, column) or [c for c in df.columns if c.startswith(column + "_")]
+        raise ValueError(f"{option}: {column!r} holds whole study sections; name one of its keys: "
+                         + ", ".join(c.replace(column + "_", column + ".", 1) for c in leaves))
+    return column
+
+
 def curve_groups(df, grid_columns, x, mapped):
     """Columns that split the runs into separate lines: the grid columns that vary, other than
-    ``x``, the seed (averaged) and the ``mapped`` ones (hue, style, facets)."""
+    ``x``, the seed (averaged) and the ``mapped`` ones (hue, style, facets).  A grid column that
+    holds a whole section (a grid over ``irregularity:``) stands for its leaf columns that vary
+    (``irregularity_length``, ...)."""
     mapped = [m for m in mapped if m]
     skip = {x, "irregularity_seed", *mapped}
-    out = [c for c in grid_columns if c in df.columns and c not in skip and df[c].astype(str).nunique() > 1]
+    cols = scalar_columns(df, grid_columns, minimal=True)
+    out = [c for c in cols if c not in skip and df[c].astype(str).nunique() > 1]
     if mapped:  # a column tied to a mapped one (a zipped partner) splits nothing further
-        out = [c for c in out if df.astype({c: str}).groupby(mapped)[c].nunique().max() > 1]
+        out = [c for c in out if df.astype({c: str, **{m: str for m in mapped}}).groupby(mapped)[c].nunique().max() > 1]
     return out
+
+
+def _where_text(where) -> str:
+    return ", ".join(f"{k}={v}" for k, v in (where or {}).items())
 
 
 def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=None, col=None, row=None):
     """Metrics against ``x``: one line per combination of the other grid axes (coloured by
     ``hue``, styled by ``style``, faceted by ``col`` / ``row``); runs that differ only in
-    ``irregularity_seed`` are averaged.  Column names may be dotted study keys."""
+    ``irregularity_seed`` are averaged.  Column names may be dotted study keys.  A missing value
+    of a mapped column (the depth of a smooth run) is a level of its own, named like the table
+    columns (the irregularity kind, else "n/a")."""
     from .tables import filter_rows
 
     store = Store(Path(result))
@@ -113,32 +157,39 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
     df = filter_rows(df, where)
     if df.empty:
         raise ValueError(f"{result}: no run matches --where {where}")
-    x = resolve(x, df.columns, "--x")
+    x = _scalar(df, resolve(x, df.columns, "--x"), "--x")
     metrics = [resolve(m, df.columns, "--y") for m in metrics]
-    hue, style, col, row = (resolve(c, df.columns, f"--{o}") if c else None
+    hue, style, col, row = (_scalar(df, resolve(c, df.columns, f"--{o}"), f"--{o}") if c else None
                             for c, o in ((hue, "hue"), (style, "style"), (col, "col"), (row, "row")))
     manifest = store.read_manifest()
     grid_cols = manifest.get("grid_columns") or [k.replace(".", "_") for k in manifest.get("grid_keys", [])]
     lines = curve_groups(df, grid_cols, x, (hue, style, col, row))
     seeds = "irregularity_seed" in df and df["irregularity_seed"].nunique() > 1
+    keys = [c for c in (hue, style) if c] + lines
+    df = df.copy()
+    order = {}
+    for c in dict.fromkeys(keys + [c for c in (col, row) if c]):
+        df[f"_lv_{c}"], order[c] = _levels(df, c)
 
-    def values(c):
-        return sorted(df[c].dropna().unique(), key=lambda v: (str(type(v)), v)) if c else [None]
-
-    col_vals, row_vals = values(col), values(row)
+    col_vals, row_vals = order.get(col, [None]), order.get(row, [None])
     panels_rows = [(m, rv) for m in metrics for rv in row_vals]
     plt = _plt()
     fig, axes = plt.subplots(len(panels_rows), len(col_vals), squeeze=False, sharex=True, layout="constrained",
-                             figsize=(max(7, 4.2 * len(col_vals)) + 3.5, 2.5 * len(panels_rows) + 0.5))
+                             figsize=(max(7, 4.2 * len(col_vals)) + 3.5, 2.5 * len(panels_rows) + 0.8))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    dashes = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 3))]
-    hue_vals = {v: i for i, v in enumerate(values(hue))} if hue else {}
-    style_vals = {v: i for i, v in enumerate(values(style))} if style else {}
-    keys = [c for c in (hue, style) if c] + lines
+    dashes = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 3)), (0, (3, 1, 1, 1, 1, 1))]
     combos = {}
-    for key, g in (df.groupby(keys, dropna=False, sort=True) if keys else [((), df)]):
+    lv = [f"_lv_{c}" for c in keys]
+    for key, g in (df.groupby(lv, sort=False) if keys else [((), df)]):
         key = key if isinstance(key, tuple) else (key,)
         combos[key] = g
+    # combinations in level order; the part not mapped to --hue / --style gets its own line style
+    # when --style is not given (else lines of one hue would look alike)
+    combos = dict(sorted(combos.items(), key=lambda kv: [order[c].index(v) for c, v in zip(keys, kv[0])]))
+    rest = [c for c in keys if c not in (hue, style)]
+    rest_ids = {}
+    for key in combos:
+        rest_ids.setdefault(tuple(v for c, v in zip(keys, key) if c in rest), len(rest_ids))
     handles = {}
     for ri, (m, rv) in enumerate(panels_rows):
         for ci, cv in enumerate(col_vals):
@@ -147,33 +198,43 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
                 kv = dict(zip(keys, key))
                 sub = g
                 if col:
-                    sub = sub[sub[col] == cv]
+                    sub = sub[sub[f"_lv_{col}"] == cv]
                 if row:
-                    sub = sub[sub[row] == rv]
+                    sub = sub[sub[f"_lv_{row}"] == rv]
                 if sub.empty:
                     continue
                 if seeds:
                     sub = sub.groupby(x, as_index=False)[m].mean()
                 sub = sub.sort_values(x)
-                color = colors[(hue_vals[kv[hue]] if hue else li) % len(colors)]
-                ls = dashes[style_vals[kv[style]] % len(dashes)] if style else "-"
-                text = ", ".join(f"{c}={_fmt_value(kv[c])}" for c in keys) or None
+                rid = rest_ids[tuple(kv[c] for c in rest)]
+                color = colors[(order[hue].index(kv[hue]) if hue else li) % len(colors)]
+                if style:
+                    ls = dashes[order[style].index(kv[style]) % len(dashes)]
+                elif hue:
+                    ls = dashes[rid % len(dashes)]
+                else:
+                    ls = dashes[(li // len(colors)) % len(dashes)]
+                text = ", ".join(f"{label(c)} = {kv[c]}" for c in keys) or None
                 (h,) = ax.plot(sub[x], sub[m], lw=1.2, color=color, ls=ls, marker="." if len(sub) < 30 else None,
                                label=text)
                 handles.setdefault(text, h)
             ax.set_ylabel(axis_label(m), fontsize=8)
             ax.grid(alpha=0.3)
-            facet = ", ".join(f"{c}={_fmt_value(v)}" for c, v in ((row, rv), (col, cv)) if c)
+            facet = ", ".join(f"{label(c)} = {v}" for c, v in ((row, rv), (col, cv)) if c)
             if facet:
                 ax.set_title(facet, fontsize=8)
             if ri == len(panels_rows) - 1:
                 ax.set_xlabel(axis_label(x))
-    if any(k for k in handles):
-        named = [k for k in handles if k]
-        fig.legend([handles[k] for k in named], named, fontsize=7, loc="outside right upper",
-                   ncol=1 if len(named) <= 14 else 2)
+    named = [k for k in handles if k]
+    if named:
+        fig.legend([handles[k] for k in named], named, fontsize=7, loc="outside right center",
+                   ncol=1 if len(named) <= 20 else 2)
     note = f" (mean over {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
-    fig.suptitle(f"{Path(result).name}: {', '.join(metrics)} against {x}{note}", fontsize=9)
+    wt = _where_text(where)
+    no_x = int(df[x].isna().sum())
+    missing = f"; {no_x} run(s) without {x} not drawn" if no_x else ""
+    fig.suptitle(f"{Path(result).name}: {', '.join(metrics)} against {x}{note}"
+                 + (f"\nwhere {wt}" if wt else "") + missing, fontsize=9)
     return _save(fig, output or Path(result) / f"curves-{x}.png", layout=True)
 
 
@@ -187,6 +248,7 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
     :data:`vbi_study.design.DEFAULT_STATISTIC`, the same as ``vbi-study check``), named in the
     title."""
     from .. import design
+    from .columns import label as _label
     from .sweeps import (_groups, _vehicle_from_row, across_seeds, first_frequency, group_columns, is_passenger,
                          regular_spacing)
 
@@ -203,14 +265,17 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
     if not metrics:
         raise ValueError(f"{result}: none of the requested metrics has a value in the stored runs")
     plt = _plt()
-    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.3 * len(metrics)), sharex=True)
-    axes = [axes] if len(metrics) == 1 else axes
     curves = list(_groups(df, cols))
+    wide = len(curves) > 1  # room on the right for the legend, outside the axes
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8 + (3.5 if wide else 0), 2.3 * len(metrics) + 0.4),
+                             sharex=True, layout="constrained")
+    axes = [axes] if len(metrics) == 1 else axes
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ci, (key, raw) in enumerate(curves):
         first = raw.iloc[0]
         g = across_seeds(raw, stat, metrics)
-        label = ", ".join(f"{c}={k}" for c, k in zip(cols, key)) or None
+        label = ", ".join(f"{_label(c)} = {level_label(c, k, first.get('irregularity_kind'))}"
+                          for c, k in zip(cols, key)) or None
         color = colors[ci % len(colors)]
         vehicle = _vehicle_from_row(first, manifest.get("base_case", {}))
         d = regular_spacing(vehicle) if vehicle else None
@@ -238,10 +303,10 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
                             fontsize=7, color="darkorange", va="bottom")
         ax.set_ylabel(axis_label(m), fontsize=8)
         ax.grid(alpha=0.3)
-    if len(curves) > 1:
-        axes[0].legend(fontsize=6, ncol=3)
+    if wide:
+        fig.legend(fontsize=7, loc="outside right upper", ncol=1 if len(curves) <= 20 else 2)
     axes[-1].set_xlabel("speed [m/s] (dotted: predicted resonance speeds v = n0 d / i)")
     seeds = "irregularity_seed" in df and df["irregularity_seed"].nunique() > 1
     what = f" ({stat} across {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
     fig.suptitle((title or f"{Path(result).name}: envelopes against speed") + what, fontsize=9)
-    return _save(fig, output or Path(result) / "envelopes.png", dpi=100)
+    return _save(fig, output or Path(result) / "envelopes.png", dpi=100, layout=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..metrics import METRIC_INFO
-from .columns import CHECK_COLUMNS, info, pretty_unit, warning_counts
+from .columns import CHECK_COLUMNS, info, pretty_unit, scalar_columns, warning_counts
 from .store import Store, atomic_write_bytes
 
 CSS = """
@@ -140,10 +140,16 @@ def metric_ranges(ok: pd.DataFrame, grid_cols) -> pd.DataFrame:
         if m not in ok or not pd.api.types.is_numeric_dtype(ok[m]) or ok[m].notna().sum() == 0:
             continue
         i = ok[m].idxmax()
-        at = ", ".join(f"{c}={_num(ok.loc[i, c])}" for c in grid_cols if c in ok)
+        # a grid over a whole section (irregularity:) is shown by its leaf values, not a dict
+        at = ", ".join(f"{c}={_num(ok.loc[i, c])}" for c in scalar_columns(ok, grid_cols)
+                       if not _missing(ok.loc[i, c]))
         rows.append({"metric": m, "unit": pretty_unit(unit), "min": float(ok[m].min()),
                      "max": float(ok[m].max()), "run at max": at or ok.loc[i, "run_id"], "meaning": desc})
     return pd.DataFrame(rows)
+
+
+def _missing(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
 
 
 def _plain_table(df: pd.DataFrame) -> str:
@@ -238,8 +244,8 @@ def build_report(result, max_rows: int = 5000) -> str:
     # figures
     P.append("<h2 id=\"figures\">Figures</h2>")
     figs = []
-    numeric_grid = [c for c in grid_cols if c != "irregularity_seed" and pd.api.types.is_numeric_dtype(df[c])
-                    and df[c].nunique() > 1]
+    numeric_grid = [c for c in scalar_columns(ok, grid_cols, minimal=True) if c != "irregularity_seed"
+                    and pd.api.types.is_numeric_dtype(ok[c]) and ok[c].nunique() > 1]
     if "speed" in grid_cols and ok["speed"].nunique() > 1:
         uri = _png(lambda p: plots.envelopes(result, plots.ENVELOPE_METRICS_TEXT.split(","), p))
         if uri:
@@ -260,7 +266,7 @@ def build_report(result, max_rows: int = 5000) -> str:
 
     # runs
     metric_cols = [m for m in METRIC_INFO if m in df and df[m].notna().any()]
-    cols = ["run_id", "status"] + grid_cols + metric_cols + ["warnings"]
+    cols = ["run_id", "status"] + scalar_columns(df, grid_cols) + metric_cols + ["warnings"]
     runs = df[[c for c in dict.fromkeys(cols) if c in df]]
     shown = runs if not max_rows or len(runs) <= max_rows else runs.iloc[:max_rows]
     P.append(f"<h2 id=\"runs-title\">Runs</h2><p>Click a header to sort; type to filter (all words must "

@@ -49,12 +49,15 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             yield f"run {arg}: {res.ok} ok, {res.failed} failed, {res.skipped} stored{warned}"
         elif kind == "table":
             df = load_summary(out / arg["result"])
+            from .columns import resolve
+
+            by = resolve(arg["by"], df.columns, f"{p}: steps[{i}]: table: by")  # a column or a dotted key
             ref = read_reference(arg["reference"]) if arg.get("reference") else None
-            t = build_table(df, arg["by"], reference=ref, reference_label=reference_label(arg.get("reference")))
+            t = build_table(df, by, reference=ref, reference_label=reference_label(arg.get("reference")))
             tables[arg["result"]] = t
             stem = out / arg["output"]
-            atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
-            atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", arg["by"]).encode())
+            atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", by).encode())
+            atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", by).encode())
             yield f"table {arg['result']} -> {stem}.md/.csv"
         elif kind == "figure":
             from .plots import histories
@@ -77,11 +80,14 @@ def reproduce(pipeline_file="pipeline/paper.yaml", out="results", jobs=-1):
             yield f"check {arg['result']} -> {stem}.md/.csv"
         elif kind == "stats-table":
             df = load_summary(out / arg["result"], arg.get("where"))
+            from .columns import resolve
+
+            by = resolve(arg["by"], df.columns, f"{p}: steps[{i}]: stats-table: by")  # a column or a dotted key
             metrics = tuple(arg.get("metrics", METRICS))
-            t = build_table(df, arg["by"], metrics)
+            t = build_table(df, by, metrics)
             stem = out / arg["output"]
-            atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", arg["by"]).encode())
-            atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", arg["by"]).encode())
+            atomic_write_bytes(stem.with_suffix(".md"), render(t, "markdown", by).encode())
+            atomic_write_bytes(stem.with_suffix(".csv"), render(t, "csv", by).encode())
             yield f"stats table {arg['result']} -> {stem}.md/.csv"
         elif kind == "envelope":
             from .plots import ENVELOPE_METRICS_TEXT, envelopes

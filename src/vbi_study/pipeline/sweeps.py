@@ -229,6 +229,12 @@ def render_check(table: pd.DataFrame, fmt: str = "markdown") -> str:
 
     if fmt == "csv":
         return table.to_csv(index=False)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    from .columns import CHECK_COLUMNS, info, pretty_unit
+
+    def head(c):  # the unit from the check table's own column list, else the summary's
+        u = (CHECK_COLUMNS.get(c) or info(c))[0]
+        return f"{c} [{pretty_unit(u)}]" if u else c
+
+    lines = ["| " + " | ".join(head(c) for c in cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     lines += ["| " + " | ".join(f(v) for v in row) + " |" for row in table.itertuples(index=False)]
     return "\n".join(lines) + "\n"

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..response import METRICS
-from .columns import unit
+from .columns import label, unit
 from .store import Store
 
 FORMATS = ("text", "markdown", "csv", "latex")
@@ -25,18 +25,44 @@ def load_summary(study_dir, where: dict | None = None) -> pd.DataFrame:
     return filter_rows(df, where)
 
 
+def _values_text(col, limit=12) -> str:
+    vals = list(dict.fromkeys(column_label(v) for v in col.sort_values(na_position="last", kind="stable")
+                              if not isinstance(v, (dict, list))))
+    more = f", ... ({len(vals)} values)" if len(vals) > limit else ""
+    return ", ".join(vals[:limit]) + more if vals else "no values"
+
+
 def filter_rows(df: pd.DataFrame, where: dict | None) -> pd.DataFrame:
     """Rows whose columns equal the given values (``{column or dotted key: value}``); numbers
-    compare to 1e-12 relative, anything else as text."""
+    compare to 1e-12 relative, anything else as text.
+
+    Raises ``ValueError`` (one line) when a filter leaves no row, naming the key and the values
+    the remaining runs have, and when a numeric column is given a value that is not a number."""
     from .columns import resolve
 
     for k, v in (where or {}).items():
-        k = resolve(k, df.columns, "--where")
-        col = df[k]
+        name = resolve(k, df.columns, "--where")
+        col = df[name]
+        numeric = pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col)
         try:
-            df = df[(col.astype(float) - float(v)).abs() <= 1e-12 * max(1.0, abs(float(v)))]
+            x = float(v)
         except (TypeError, ValueError):
-            df = df[col.astype(str) == str(v)]
+            x = None
+        if numeric and x is None:
+            raise ValueError(f"--where {k}={v}: {name} holds numbers; a number was expected, not {v!r}")
+        if pd.api.types.is_bool_dtype(col):
+            sel = df[col.astype(str).str.lower() == str(v).strip().lower()]
+        elif x is not None and numeric:
+            sel = df[(col.astype(float) - x).abs() <= 1e-12 * max(1.0, abs(x))]
+        else:
+            num = pd.to_numeric(col, errors="coerce") if x is not None else None
+            hit = col.astype(str) == str(v)
+            if num is not None:
+                hit |= (num - x).abs() <= 1e-12 * max(1.0, abs(x))
+            sel = df[hit]
+        if sel.empty and not df.empty:
+            raise ValueError(f"--where {k}={v}: no run has {name} = {v}; it has {_values_text(col)}")
+        df = sel
     return df
 
 
@@ -151,7 +177,8 @@ def _fmt(x, source):
 def render(table: pd.DataFrame, fmt: str = "text", by: str = "") -> str:
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}")
-    head = ["metric", "unit", "source"] + [f"{by}={c}" if by else str(c) for c in table.columns]
+    by_head = label(by) if by else ""  # the unit of the --by column rides on every column head
+    head = ["metric", "unit", "source"] + [f"{by_head}={c}" if by else str(c) for c in table.columns]
     body = []
     for (m, src), vals in table.iterrows():
         body.append([m, unit(m), src] + [_fmt(v, src) for v in vals])
