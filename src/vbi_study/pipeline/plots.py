@@ -135,6 +135,13 @@ def curve_groups(df, grid_columns, x, mapped):
     return out
 
 
+def _legend_width(texts, ncol=1) -> float:
+    """Inches a fontsize-7 legend of ``texts`` needs (about 0.053 in per character plus the
+    line sample), so that a legend outside the axes widens the figure instead of shrinking them."""
+    texts = [t for t in texts if t]
+    return 0.4 + ncol * (0.45 + 0.053 * max(map(len, texts))) if texts else 0.0
+
+
 def _where_text(where) -> str:
     return ", ".join(f"{k}={v}" for k, v in (where or {}).items())
 
@@ -173,9 +180,14 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
 
     col_vals, row_vals = order.get(col, [None]), order.get(row, [None])
     panels_rows = [(m, rv) for m in metrics for rv in row_vals]
+    n_keys = len({tuple(d) for d in df[[f"_lv_{c}" for c in keys]].itertuples(index=False)}) if keys else 0
+    ncol = 1 if n_keys <= 20 else 2
+    texts = [", ".join(f"{label(c)} = {v}" for c, v in zip(keys, d))
+             for d in df[[f"_lv_{c}" for c in keys]].itertuples(index=False)] if keys else []
     plt = _plt()
     fig, axes = plt.subplots(len(panels_rows), len(col_vals), squeeze=False, sharex=True, layout="constrained",
-                             figsize=(max(7, 4.2 * len(col_vals)) + 3.5, 2.5 * len(panels_rows) + 0.8))
+                             figsize=(max(7, 4.2 * len(col_vals)) + _legend_width(texts, ncol),
+                                      2.5 * len(panels_rows) + 0.8))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     dashes = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 3)), (0, (3, 1, 1, 1, 1, 1))]
     combos = {}
@@ -227,8 +239,7 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
                 ax.set_xlabel(axis_label(x))
     named = [k for k in handles if k]
     if named:
-        fig.legend([handles[k] for k in named], named, fontsize=7, loc="outside right center",
-                   ncol=1 if len(named) <= 20 else 2)
+        fig.legend([handles[k] for k in named], named, fontsize=7, loc="outside right center", ncol=ncol)
     note = f" (mean over {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
     wt = _where_text(where)
     no_x = int(df[x].isna().sum())
@@ -266,16 +277,26 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
         raise ValueError(f"{result}: none of the requested metrics has a value in the stored runs")
     plt = _plt()
     curves = list(_groups(df, cols))
-    wide = len(curves) > 1  # room on the right for the legend, outside the axes
-    fig, axes = plt.subplots(len(metrics), 1, figsize=(8 + (3.5 if wide else 0), 2.3 * len(metrics) + 0.4),
-                             sharex=True, layout="constrained")
+    # a sweep over a whole section (irregularity:) is named by the leaves that tell its entries apart
+    leaves = {c: leaf_columns(df, c, minimal=True) for c in cols if c in df and is_section(df[c])}
+
+    def _text(c, k, first):
+        kind = first.get("irregularity_kind")
+        if c in leaves:
+            return ", ".join(f"{_label(f)} = {level_label(f, first[f], kind)}" for f in leaves[c])
+        return f"{_label(c)} = {level_label(c, k, kind)}"
+
+    texts = [", ".join(_text(c, k, raw.iloc[0]) for c, k in zip(cols, key)) for key, raw in curves]
+    wide = len(curves) > 1  # the legend goes outside the axes, on the right; the figure widens for it
+    ncol = 1 if len(curves) <= 20 else 2
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8 + (_legend_width(texts, ncol) if wide else 0),
+                                                       2.3 * len(metrics) + 0.4), sharex=True, layout="constrained")
     axes = [axes] if len(metrics) == 1 else axes
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ci, (key, raw) in enumerate(curves):
         first = raw.iloc[0]
         g = across_seeds(raw, stat, metrics)
-        label = ", ".join(f"{_label(c)} = {level_label(c, k, first.get('irregularity_kind'))}"
-                          for c, k in zip(cols, key)) or None
+        label = texts[ci] or None
         color = colors[ci % len(colors)]
         vehicle = _vehicle_from_row(first, manifest.get("base_case", {}))
         d = regular_spacing(vehicle) if vehicle else None
@@ -304,7 +325,7 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
         ax.set_ylabel(axis_label(m), fontsize=8)
         ax.grid(alpha=0.3)
     if wide:
-        fig.legend(fontsize=7, loc="outside right upper", ncol=1 if len(curves) <= 20 else 2)
+        fig.legend(fontsize=7, loc="outside right center", ncol=ncol)
     axes[-1].set_xlabel("speed [m/s] (dotted: predicted resonance speeds v = n0 d / i)")
     seeds = "irregularity_seed" in df and df["irregularity_seed"].nunique() > 1
     what = f" ({stat} across {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
