@@ -144,7 +144,7 @@ def test_facets_hue_style_and_where(grid, figures):
                         col="irregularity.length")
     fig = figures[0]
     assert len(fig.axes) == 4
-    assert sorted(a.get_title() for a in fig.axes) == ["irregularity_length=1"] * 2 + ["irregularity_length=3"] * 2
+    assert sorted(a.get_title() for a in fig.axes) == ["irregularity_length [m] = 1.0"] * 2 + ["irregularity_length [m] = 3.0"] * 2
     for ax in fig.axes:
         lines = _lines(ax)
         assert len(lines) == 3 and len({ln.get_color() for ln in lines}) == 3
@@ -315,5 +315,5 @@ def test_monte_carlo_curves_average_the_seeds(tmp_path, figures):
     df = pd.read_parquet(tmp_path / "r" / "mc" / "summary.parquet")
     mean = df.groupby(["irregularity_class", "speed"])["car_acc_max_all"].mean()
     drawn = {ln.get_label(): list(ln.get_ydata()) for ln in _lines(ax)}
-    assert drawn == {f"irregularity_class={c}": list(mean.loc[c]) for c in (4, 6)}
+    assert drawn == {f"irregularity_class = {c}": list(mean.loc[c]) for c in (4, 6)}
     assert "mean over 3 seeds" in figures[0]._suptitle.get_text()

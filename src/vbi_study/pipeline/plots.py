@@ -129,9 +129,9 @@ def curve_groups(df, grid_columns, x, mapped):
     mapped = [m for m in mapped if m]
     skip = {x, "irregularity_seed", *mapped}
     cols = scalar_columns(df, grid_columns, minimal=True)
-    out = [c for c in cols if c not in skip and df[c].astype(str).nunique() > 1]
+    out = [c for c in cols if c not in skip and df[c].astype(str).nunique(dropna=False) > 1]
     if mapped:  # a column tied to a mapped one (a zipped partner) splits nothing further
-        out = [c for c in out if df.astype({c: str, **{m: str for m in mapped}}).groupby(mapped)[c].nunique().max() > 1]
+        out = [c for c in out if df.astype({c: str, **{m: str for m in mapped}}).groupby(mapped, dropna=False)[c].nunique(dropna=False).max() > 1]
     return out
 
 

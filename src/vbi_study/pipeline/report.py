@@ -148,6 +148,17 @@ def metric_ranges(ok: pd.DataFrame, grid_cols) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _numeric(col) -> bool:
+    """Numbers, or numbers and missing values (a leaf that some grid entries lack is stored as
+    objects: 1.0, 3.0, None)."""
+    if pd.api.types.is_bool_dtype(col):
+        return False
+    if pd.api.types.is_numeric_dtype(col):
+        return True
+    values = col.dropna()
+    return not values.empty and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
 def _missing(v) -> bool:
     return v is None or (isinstance(v, float) and math.isnan(v))
 
@@ -245,7 +256,7 @@ def build_report(result, max_rows: int = 5000) -> str:
     P.append("<h2 id=\"figures\">Figures</h2>")
     figs = []
     numeric_grid = [c for c in scalar_columns(ok, grid_cols, minimal=True) if c != "irregularity_seed"
-                    and pd.api.types.is_numeric_dtype(ok[c]) and ok[c].nunique() > 1]
+                    and _numeric(ok[c]) and ok[c].nunique() > 1]
     if "speed" in grid_cols and ok["speed"].nunique() > 1:
         uri = _png(lambda p: plots.envelopes(result, plots.ENVELOPE_METRICS_TEXT.split(","), p))
         if uri:
