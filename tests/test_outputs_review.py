@@ -266,3 +266,17 @@ def test_paper_pipeline_writes_the_reports_of_the_paper_tables():
     runs = [s["run"] for s in steps if "run" in s]
     assert {"studies/paper-table1.yaml", "studies/paper-table2.yaml"} <= set(runs)
     assert max(i for i, k in enumerate(kinds) if k == "run") < min(i for i, k in enumerate(kinds) if k == "report")
+
+
+def test_curves_title_fits_and_counts_the_runs_without_x(dips, figures):
+    df = _summary(dips)
+    plots.metric_curves(dips, "irregularity.length", ["bridge_mid_disp_max", "bridge_mid_acc_max",
+                                                      "bridge_mid_moment_max"])
+    fig = figures[0]
+    fig.canvas.draw()
+    box = fig._suptitle.get_window_extent()
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width  # not cut at the figure's edges
+    n = int(df["irregularity_length"].isna().sum())
+    assert n == 1 and f"{n} run(s) without a value of irregularity_length not drawn" in fig._suptitle.get_text()
+    drawn = sorted(x for ln in _lines(fig.axes[0]) for x in ln.get_xdata())
+    assert drawn == sorted(df["irregularity_length"].dropna())

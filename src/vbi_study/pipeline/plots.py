@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import pandas as pd
@@ -213,6 +214,7 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
                     sub = sub[sub[f"_lv_{col}"] == cv]
                 if row:
                     sub = sub[sub[f"_lv_{row}"] == rv]
+                sub = sub[sub[x].notna()]  # counted in the title
                 if sub.empty:
                     continue
                 if seeds:
@@ -243,9 +245,11 @@ def metric_curves(result, x, metrics, hue=None, output=None, where=None, style=N
     note = f" (mean over {df['irregularity_seed'].nunique()} seeds)" if seeds else ""
     wt = _where_text(where)
     no_x = int(df[x].isna().sum())
-    missing = f"; {no_x} run(s) without {x} not drawn" if no_x else ""
-    fig.suptitle(f"{Path(result).name}: {', '.join(metrics)} against {x}{note}"
-                 + (f"\nwhere {wt}" if wt else "") + missing, fontsize=9)
+    parts = [f"{Path(result).name}: {', '.join(metrics)} against {x}{note}"]
+    parts += [f"where {wt}"] if wt else []
+    parts += [f"{no_x} run(s) without a value of {x} not drawn"] if no_x else []
+    width = int(fig.get_figwidth() * 13)  # characters of fontsize 9 across the figure
+    fig.suptitle("\n".join(textwrap.fill(t, width) for t in parts), fontsize=9)
     return _save(fig, output or Path(result) / f"curves-{x}.png", layout=True)
 
 
