@@ -263,7 +263,8 @@ def leaf_columns(df, column: str, minimal: bool = False) -> list[str]:
     if minimal:
         for c in reversed(list(out)):
             rest = [o for o in out if o != c]
-            if rest and (df.astype({o: str for o in rest + [c]}).groupby(rest, dropna=False)[c].nunique(dropna=False) <= 1).all():
+            text = df.astype({o: str for o in rest + [c]})
+            if rest and (text.groupby(rest, dropna=False)[c].nunique(dropna=False) <= 1).all():
                 out = rest
     return out
 

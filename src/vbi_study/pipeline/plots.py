@@ -132,7 +132,8 @@ def curve_groups(df, grid_columns, x, mapped):
     cols = scalar_columns(df, grid_columns, minimal=True)
     out = [c for c in cols if c not in skip and df[c].astype(str).nunique(dropna=False) > 1]
     if mapped:  # a column tied to a mapped one (a zipped partner) splits nothing further
-        out = [c for c in out if df.astype({c: str, **{m: str for m in mapped}}).groupby(mapped, dropna=False)[c].nunique(dropna=False).max() > 1]
+        text = df.astype({c: str for c in out + mapped})
+        out = [c for c in out if text.groupby(mapped, dropna=False)[c].nunique(dropna=False).max() > 1]
     return out
 
 
