@@ -214,3 +214,28 @@ def test_check_reports_failed_runs(tmp_path):
     CliRunner().invoke(main, ["run", str(p2), "--out", str(tmp_path / "out"), "-q", "-j", "1"])
     r = CliRunner().invoke(main, ["check", str(tmp_path / "out" / "none")])
     assert r.exit_code == 2 and "no successful runs" in r.output and "Traceback" not in r.output, r.output
+
+
+def test_check_on_a_grid_over_a_whole_section(tmp_path):
+    """A grid over `irregularity:` (smooth and a dip) gives one check row per profile, named by
+    the varying leaves (the smooth row has no depth: its own level, not a crash)."""
+    p = tmp_path / "sec.yaml"
+    p.write_text("""name: sec
+vehicle: {preset: lou-zeng-2007}
+bridge: {preset: lou-zeng-2007}
+speed: 27.78
+solver: {dt: 0.004, modes: 2}
+grid:
+  speed: [25.0, 30.0]
+  irregularity:
+    - {kind: smooth}
+    - {kind: cosine-dip, depth: 1.0e-3, length: 3.0}
+""")
+    assert CliRunner().invoke(main, ["run", str(p), "--out", str(tmp_path / "out"), "-q", "-j", "1"]).exit_code == 0
+    r = CliRunner().invoke(main, ["check", str(tmp_path / "out" / "sec"), "--format", "csv"])
+    assert r.exit_code == 0, r.output
+    table = pd.read_csv(__import__("io").StringIO(r.output))
+    assert sorted(table["irregularity_kind"]) == ["cosine-dip", "smooth"] and set(table["result"]) == {"pass"}
+    df = pd.read_parquet(tmp_path / "out" / "sec" / "summary.parquet")
+    for kind, g in df.groupby("irregularity_kind"):
+        assert table.set_index("irregularity_kind").loc[kind, "deck_acc_max"] == pytest.approx(g["deck_acc_max"].max())

@@ -34,7 +34,7 @@ def _groups(df, cols):
     if not cols:
         yield (), df
         return
-    key = df[cols].astype(str).agg("|".join, axis=1)
+    key = df[cols].map(str).agg("|".join, axis=1)  # NaN (a leaf another kind lacks) as "nan"
     for k in sorted(key.unique(), key=_natural):
         g = df[key == k]
         yield tuple(g.iloc[0][c] for c in cols), g
@@ -149,13 +149,19 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
     ok = df[df["status"] == "ok"]
     if ok.empty:
         raise ValueError(f"no successful runs to check ({len(df)} runs, none ok)")
-    cols = group_columns(manifest.get("grid_keys", []))
+    from .columns import scalar_columns
+
+    # a grid over a whole section (irregularity: [...]) is told apart by its varying leaf columns
+    cols = scalar_columns(df, group_columns(manifest.get("grid_keys", [])))
     seeds = "irregularity_seed" in ok and ok["irregularity_seed"].nunique() > 1
     bad = df[df["status"] != "ok"]
-    failed = {key: len(g) for key, g in _groups(bad, cols)} if len(bad) else {}
-    ok_keys = {key for key, _ in _groups(ok, cols)}
+    def text(key):  # comparable keys (NaN != NaN)
+        return tuple(map(str, key))
+
+    failed = {text(key): (key, len(g)) for key, g in _groups(bad, cols)} if len(bad) else {}
+    ok_keys = {text(key) for key, _ in _groups(ok, cols)}
     rows = [{**dict(zip(cols, key)), "failed_runs": n, "result": "incomplete"}  # no run of it succeeded
-            for key, n in failed.items() if key not in ok_keys]
+            for t, (key, n) in failed.items() if t not in ok_keys]
     for key, raw in _groups(ok, cols):
         g = across_seeds(raw, stat, CHECK_METRICS) if seeds else raw
         rec = dict(zip(cols, key))
@@ -197,8 +203,8 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
                 res = [v for _, v in design.resonance_speeds(n0, d, vmax) if v >= float(g["speed"].min())]
                 rec["resonance_speeds"] = ", ".join(f"{v:.1f}" for v in res) or "—"
         if failed:
-            rec["failed_runs"] = failed.get(key, 0)
-        rec["result"] = "FAIL" if (not chk["pass"] or lost) else ("incomplete" if failed.get(key) else "pass")
+            rec["failed_runs"] = failed.get(text(key), (key, 0))[1]
+        rec["result"] = "FAIL" if (not chk["pass"] or lost) else ("incomplete" if text(key) in failed else "pass")
         rows.append(rec)
     table = pd.DataFrame(rows)
     if "failed_runs" in table:  # curves without a successful run first, then in key order
