@@ -187,9 +187,29 @@ def field_metadata(schema):
     return pa.schema(fields, metadata=schema.metadata)
 
 
+_ARROW_TYPES = {"number": "float64", "number-or-auto": "float64", "integer": "int64", "string": "string",
+                "bool": "bool", "list": "string", "number-or-list": "string"}
+
+
+def _null_type(name: str):
+    """The Arrow type a column holds when some batch has only nulls in it (a leaf another kind of
+    section lacks, an automatic default): its parameter type, else float64."""
+    import pyarrow as pa
+
+    key = _BY_COLUMN.get(name) or (name if name in PARAMETERS else None)
+    kind = PARAMETERS[key][0] if key else "number"
+    return pa.type_for_alias(_ARROW_TYPES.get(kind, "float64"))
+
+
 def with_units(table):
-    """``table`` with :func:`field_metadata` applied (same columns and types)."""
-    return table.cast(field_metadata(table.schema))
+    """``table`` with :func:`field_metadata` applied, and all-null columns typed (so that every
+    part of a store has the same schema and ``pd.read_parquet(folder)`` reads them together)."""
+    import pyarrow as pa
+
+    schema = field_metadata(table.schema)
+    schema = pa.schema([f.with_type(_null_type(f.name)) if pa.types.is_null(f.type) else f for f in schema],
+                       metadata=schema.metadata)
+    return table.cast(schema)
 
 
 def resolve(name: str, columns, what: str = "column") -> str:
