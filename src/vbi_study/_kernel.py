@@ -161,8 +161,9 @@ def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, o
     ncar = cdof.shape[0]
     nd = N - n
     kmax = na + 2 * ncar
+    nsec = sec_x.shape[0]
     work = np.zeros(n * (2 * kmax + n + 3 + 2 * max(nd, 1) + 2 * na) + kmax * (kmax + 1)
-                    + 4 * N + 11 * na + 12 * max(ncar, 1))
+                    + 4 * N + 11 * na + 12 * max(ncar, 1) + (n + 2) * nsec)
     ipiv = np.zeros(max(n, kmax), dtype=np.int64)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
@@ -222,12 +223,18 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
     co = work[o:o + na]; o += na
     Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
     Dl = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
+    nsec = sec_x.shape[0]
+    phiT = work[o:o + n * nsec].reshape((n, nsec)); o += n * nsec  # sections contiguous per mode
+    dy = work[o:o + nsec]; o += nsec
+    da = work[o:o + nsec]; o += nsec
+    for isec in range(nsec):
+        for j in range(n):
+            phiT[j, isec] = sec_phi[isec, j]
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
     for j in range(n):
         mid[j] = np.sin(kw[j] * 0.5 * L)
-    nsec = sec_x.shape[0]
     for ir in range(NR):
         for i in range(N_PEAKS):
             peaks[ir, i] = -np.inf
@@ -665,16 +672,21 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                                 peaks[ir, P_MID_ACC] = abs(ya)
                             if mo > peaks[ir, P_MID_MOMENT]:
                                 peaks[ir, P_MID_MOMENT] = mo
+                        # every section at once, mode by mode (the same sum order per section)
                         for isec in range(nsec):
-                            y = 0.0
-                            ya = 0.0
-                            for j in range(n):
-                                y += U[ir, i1, nd + j] * sec_phi[isec, j]
-                                ya += Acc[ir, i1, nd + j] * sec_phi[isec, j]
-                            if y > peaks[ir, P_DECK_DISP]:
-                                peaks[ir, P_DECK_DISP] = y
-                            if abs(ya) > peaks[ir, P_DECK_ACC]:
-                                peaks[ir, P_DECK_ACC] = abs(ya)
+                            dy[isec] = 0.0
+                            da[isec] = 0.0
+                        for j in range(n):
+                            uj = U[ir, i1, nd + j]
+                            aj = Acc[ir, i1, nd + j]
+                            for isec in range(nsec):
+                                dy[isec] += uj * phiT[j, isec]
+                                da[isec] += aj * phiT[j, isec]
+                        for isec in range(nsec):
+                            if dy[isec] > peaks[ir, P_DECK_DISP]:
+                                peaks[ir, P_DECK_DISP] = dy[isec]
+                            if abs(da[isec]) > peaks[ir, P_DECK_ACC]:
+                                peaks[ir, P_DECK_ACC] = abs(da[isec])
                                 peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
         k += 1
     for ir in range(NR):

@@ -161,11 +161,12 @@ class _RssMonitor(threading.Thread):
             time.sleep(self.every)
 
 
-def run_cli(args, cwd=None):
+def run_cli(args, cwd=None, env=None):
     """Run ``vbi-study ARGS`` in a subprocess: (wall s, peak tree RSS bytes, stderr tail)."""
     cmd = [sys.executable, "-m", "vbi_study.pipeline.cli"] + list(args)
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=None if env is None else {**os.environ, **env})
     mon = _RssMonitor(proc.pid)
     mon.start()
     out, err = proc.communicate()
@@ -249,6 +250,16 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
                          f"`--jobs -1` (all {ncores} cores), Parquet written, progress shown, timed once | {wall:.1f} s "
                          f"wall, peak RSS {rss / 2**20:.0f} MiB (process tree) | <= 60 s, <= 2 GB | "
                          f"{'yes' if wall <= 60 and rss <= 2e9 else 'no'} |")
+        # the very first run compiles the kernel: an empty numba cache folder makes every run a first one
+        with tempfile.TemporaryDirectory() as cache:
+            cold, _, _ = run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q", "--force"],
+                                 env={"NUMBA_CACHE_DIR": cache})
+        lines.append(f"| `vbi-study run studies/paper-table1.yaml`, first run (kernel compiled, empty numba cache), "
+                     f"timed once | {cold:.1f} s | — | — |")
+        if not quick:
+            wall, _, _ = run_cli(["run", str(repo / "studies" / "hslm-a-15m.yaml"), "--out", tmp, "-q"])
+            lines.append(f"| `vbi-study run studies/hslm-a-15m.yaml` (worked HSLM study with refinement, `--jobs -1`), "
+                         f"timed once | {wall:.1f} s | — | — |")
         run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q", "--force"])
         walls = np.array([run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q",
                                    "--force"])[0] for _ in range(reps)])
