@@ -120,8 +120,21 @@ class SolverSettings:
 
 def deck_sections(bridge: Bridge, solver: SolverSettings) -> np.ndarray:
     """Positions [m] of the deck sections of the deck metrics (midspan included)."""
-    S = solver.section_count()
-    return np.arange(1, S + 1) * bridge.span / (S + 1)
+    return _sections(float(bridge.span), solver.section_count())
+
+
+@lru_cache(maxsize=256)
+def _sections(span: float, S: int) -> np.ndarray:
+    x = np.arange(1, S + 1) * span / (S + 1)
+    x.flags.writeable = False
+    return x
+
+
+@lru_cache(maxsize=64)
+def _zeros(N: int) -> np.ndarray:
+    z = np.zeros(N)
+    z.flags.writeable = False
+    return z
 
 
 def crossing_time(distance: float, speed: float, acceleration: float = 0.0) -> float:
@@ -397,24 +410,32 @@ def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity
         # the vehicle must not reverse within the window (a tail on a braking train stops at rest)
         raise ValueError("acceleration makes the vehicle reverse within the simulated window; "
                          "shorten solver.tail")
-    extent = path_extent(arr["offs"], speed, acceleration, timing, solver)
-    irr = tabulated(irregularity, extent)
-    if isinstance(irr, TabulatedProfile) and (extent[0] < irr.x0 or extent[1] > irr.x1):
-        raise ValueError(f"irregularity: the table covers [{irr.x0:.6g}, {irr.x1:.6g}] m but the run "
-                         f"evaluates the profile on [{extent[0]:.6g}, {extent[1]:.6g}] m")
+    irr = irregularity
+    if hasattr(irregularity, "covering") or isinstance(irregularity, TabulatedProfile):
+        extent = path_extent(arr["offs"], speed, acceleration, timing, solver)
+        irr = tabulated(irregularity, extent)
+        if extent[0] < irr.x0 or extent[1] > irr.x1:
+            raise ValueError(f"irregularity: the table covers [{irr.x0:.6g}, {irr.x1:.6g}] m but the run "
+                             f"evaluates the profile on [{extent[0]:.6g}, {extent[1]:.6g}] m")
     N = vm.n_dof + solver.modes
-    U0 = V0 = A0 = np.zeros(N)
+    U0 = V0 = A0 = _zeros(N)
     init = False
-    if vm.n_dof:  # start in equilibrium on the profile under the wheels (at rest on a zero one)
+    t0 = float(times[0])
+    # start in equilibrium on the profile under the wheels (at rest where it is zero: a profile that
+    # starts beyond the leading axle is zero under every wheel)
+    if vm.n_dof and (timing.k_entry > 0 or getattr(irr, "support_start", -np.inf) <= speed * t0 + 0.5 * acceleration * t0 * t0):
         x = _positions(arr["offs"], speed, acceleration, times[:1])[0]
         r, r1, _ = (np.asarray(z, dtype=float) for z in irr.evaluate(x))
         init = timing.k_entry > 0 or bool(np.any(r != 0.0) or np.any(r1 != 0.0))
         if init:
             U0, V0, A0 = initial_state(arr, solver.modes, r, r1, speed + acceleration * times[0])
     slack = 1e-12
-    car_in = np.array([crossing_time(f, speed, acceleration) if f > 0 else 0.0 for f in arr["car_front"]])
-    car_out = np.array([crossing_time(bridge.span + b, speed, acceleration) for b in arr["car_rear"]])
-    t0 = float(times[0])
+    if acceleration == 0.0:
+        car_in = np.maximum(arr["car_front"], 0.0) / speed
+        car_out = (bridge.span + arr["car_rear"]) / speed
+    else:
+        car_in = np.array([crossing_time(f, speed, acceleration) if f > 0 else 0.0 for f in arr["car_front"]])
+        car_out = np.array([crossing_time(bridge.span + b, speed, acceleration) for b in arr["car_rear"]])
     return RunPlan(timing, times, irr, init, U0, V0, A0, car_in * (1.0 - slack), car_out * (1.0 + slack),
                    deck_sections(bridge, solver), -(speed * t0 + 0.5 * acceleration * t0 * t0))
 
