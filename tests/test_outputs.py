@@ -289,10 +289,14 @@ def test_readme_and_docs_links_resolve_inside_the_repository():
 def test_readme_timings_come_from_the_benchmark_file():
     text = (REPO / "README.md").read_text()
     bench = (REPO / "results" / "benchmarks.md").read_text()
-    quoted = re.findall(r"(\d+(?:\.\d+)?) s\b[^.\n]*?\(`results/benchmarks.md`\)", text)
-    assert quoted, "README quotes no timing from results/benchmarks.md"
+    quoted = re.findall(r"(\d+(?:\.\d+)?) s\b[^.\n]*?\(`results/benchmarks.md`", text)
+    assert len(quoted) >= 3, "README quotes no timing from results/benchmarks.md"
+    # every duration the README states is one of those (no typed timings)
+    stated = re.findall(r"(\d+(?:\.\d+)?) s (?:on|from|wall)", text)
+    assert set(stated) <= set(quoted), set(stated) - set(quoted)
     for value in quoted:
-        assert re.search(rf"\b{re.escape(value)} s\b", bench), value
+        # a single timing ("40.1 s") or a median with its spread ("3.44 (3.27-3.57) s")
+        assert re.search(rf"\b{re.escape(value)}(?: \([0-9.\-]+\))? s\b", bench), value
 
 
 def test_monte_carlo_curves_average_the_seeds(tmp_path, figures):
