@@ -131,6 +131,24 @@ def _surface(kind, par, rr, row, tab, base, tlen, offs, s, lo, hi, full, pidx, r
                     r2[a] = 0.5 * depth * kd * kd * cx
 
 
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _advance(method, x, U, V, Acc, ir, i0, i1, N, dt, u1, u2, u3, a0, a2, a3, gamma):
+    """State of run ``ir`` at ``t + dt`` (row ``i1``) from row ``i0`` and the solved ``x``
+    (Wilson-theta: the displacements at ``t + theta dt``; Newmark: at ``t + dt``)."""
+    if method == WILSON:
+        for i in range(N):
+            an = u1 * (x[i] - U[ir, i0, i]) - u2 * V[ir, i0, i] + u3 * Acc[ir, i0, i]
+            U[ir, i1, i] = U[ir, i0, i] + dt * V[ir, i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[ir, i0, i])
+            V[ir, i1, i] = V[ir, i0, i] + 0.5 * dt * (an + Acc[ir, i0, i])
+            Acc[ir, i1, i] = an
+    else:
+        for i in range(N):
+            an = a0 * (x[i] - U[ir, i0, i]) - a2 * V[ir, i0, i] - a3 * Acc[ir, i0, i]
+            V[ir, i1, i] = V[ir, i0, i] + dt * ((1.0 - gamma) * Acc[ir, i0, i] + gamma * an)
+            U[ir, i1, i] = x[i]
+            Acc[ir, i1, i] = an
+
+
 @njit(cache=True, error_model="numpy")
 def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs, P, Mw, Cs,
               Ks, pptr, pidx, adof, KG2, CG2, Mv2, Cv2, Kv2, cdof, car_in, car_out, irr_kind,
@@ -314,18 +332,7 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                     x[d + 1] = Dl[c, 2] * R[0] + Dl[c, 3] * R[1]
                 for i in range(nd, N):
                     x[i] = 0.0
-                if method == WILSON:
-                    for i in range(N):
-                        an = u1 * (x[i] - U[ir, i0, i]) - u2 * V[ir, i0, i] + u3 * Acc[ir, i0, i]
-                        U[ir, i1, i] = U[ir, i0, i] + dt * V[ir, i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[ir, i0, i])
-                        V[ir, i1, i] = V[ir, i0, i] + 0.5 * dt * (an + Acc[ir, i0, i])
-                        Acc[ir, i1, i] = an
-                else:
-                    for i in range(N):
-                        an = a0 * (x[i] - U[ir, i0, i]) - a2 * V[ir, i0, i] - a3 * Acc[ir, i0, i]
-                        V[ir, i1, i] = V[ir, i0, i] + dt * ((1.0 - gamma) * Acc[ir, i0, i] + gamma * an)
-                        U[ir, i1, i] = x[i]
-                        Acc[ir, i1, i] = an
+                _advance(method, x, U, V, Acc, ir, i0, i1, N, dt, u1, u2, u3, a0, a2, a3, gamma)
                 if record:  # contact forces on rigid track, P - Mw w'' - Ks w - Cs w' + KG qv + CG qv'
                     _surface(irr_kind[ir], irr_par[ir], rr_o, k + 1, tab, tab_ptr[ir], tab_len[ir], offs,
                              so_, 0, na, True, pidx, r, r1, r2)
@@ -588,18 +595,8 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                             U[ir, 0, i] = 0.0
                             V[ir, 0, i] = 0.0
                             Acc[ir, 0, i] = x[i]
-                    elif method == WILSON:
-                        for i in range(N):
-                            an = u1 * (x[i] - U[ir, i0, i]) - u2 * V[ir, i0, i] + u3 * Acc[ir, i0, i]
-                            U[ir, i1, i] = U[ir, i0, i] + dt * V[ir, i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[ir, i0, i])
-                            V[ir, i1, i] = V[ir, i0, i] + 0.5 * dt * (an + Acc[ir, i0, i])
-                            Acc[ir, i1, i] = an
                     else:
-                        for i in range(N):
-                            an = a0 * (x[i] - U[ir, i0, i]) - a2 * V[ir, i0, i] - a3 * Acc[ir, i0, i]
-                            V[ir, i1, i] = V[ir, i0, i] + dt * ((1.0 - gamma) * Acc[ir, i0, i] + gamma * an)
-                            U[ir, i1, i] = x[i]
-                            Acc[ir, i1, i] = an
+                        _advance(method, x, U, V, Acc, ir, i0, i1, N, dt, u1, u2, u3, a0, a2, a3, gamma)
                 if k < 0 or level == levels - 1:
                     # ---- contact forces P - Mw w'' - Ks w - Cs w' + KG qv + CG qv' ------------
                     for ib in range(lo, hi):
