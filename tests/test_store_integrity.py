@@ -421,6 +421,7 @@ def test_dask_worker_killed_mid_study_every_run_once(tmp_path):
             r = invoke("run", p, "--out", out, "-q", "--backend", "dask", "--scheduler",
                        cluster.scheduler_address, "--batch-size", "1")
         t.join()
+        workers |= set(c.scheduler_info()["workers"])  # the nanny's replacement of the killed worker
         c.close()
     # every batch ran on a worker of the cluster (the scheduler's record), none in the client
     ran = [task["worker"] for task in stream.data if task["key"].startswith("execute_batch")]
