@@ -49,7 +49,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     """
     vm, arr = _prepared(vehicle, gravity)
     n = solver.modes
-    na, ncar = vm.n_axles, len(arr["cdof"])
+    ncar = len(arr["cdof"])
     N = vm.n_dof + n
     solvers: dict = {}
     groups: dict = {}

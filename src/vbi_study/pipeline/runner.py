@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..response import ALL_METRICS, METRICS, run_flags
+from ..response import ALL_METRICS, run_flags
 
 
 
