@@ -110,8 +110,9 @@ MUTATION_CASE = (30.0, 3.0, BUMPS)
 MUTATION_DT = 1e-4
 MUTATION_SOLVER = SolverSettings(method="newmark", dt=MUTATION_DT, modes=1)
 # The unmutated dense formulation at this dt: worst peak 8.2e-6 (bridge_mid_acc_max), contact
-# history 0.025 N.  Tolerances with margin 1.8x and 2.4x:
-MUTATION_PEAK_TOL = 1.5e-5
+# history 0.025 N.  Tolerances 1e-5 on every peak (the issue's; margin 1.2x on a deterministic
+# computation) and 0.06 N (margin 2.4x):
+MUTATION_PEAK_TOL = 1.0e-5
 MUTATION_CONTACT_TOL = 0.06
 
 
