@@ -292,9 +292,7 @@ def time_grid(vehicle_length: float, bridge: Bridge, speed: float, acceleration:
 
 def irregularity_samples(irregularity, offsets, speed, acceleration, times) -> np.ndarray:
     """``r, r', r''`` at every axle for each time: shape ``(len(times), 3, n_axles)``."""
-    s = speed * times + 0.5 * acceleration * times**2
-    x = s[:, None] - offsets[None, :]
-    r, r1, r2 = irregularity.evaluate(x)
+    r, r1, r2 = irregularity.evaluate(_positions(offsets, speed, acceleration, times))
     return np.ascontiguousarray(np.stack([r, r1, r2], axis=1))
 
 
@@ -413,7 +411,7 @@ def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity
     irr = irregularity
     if hasattr(irregularity, "covering") or isinstance(irregularity, TabulatedProfile):
         extent = path_extent(arr["offs"], speed, acceleration, timing, solver)
-        irr = tabulated(irregularity, extent)
+        irr = tabulated(irregularity, extent)  # the table the kernel reads, covering the path
         if extent[0] < irr.x0 or extent[1] > irr.x1:
             raise ValueError(f"irregularity: the table covers [{irr.x0:.6g}, {irr.x1:.6g}] m but the run "
                              f"evaluates the profile on [{extent[0]:.6g}, {extent[1]:.6g}] m")
