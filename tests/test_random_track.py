@@ -60,9 +60,9 @@ def test_sampled_path_equals_the_exact_sum_along_the_whole_path():
     train = Train((CAR,) * 20, 3.0)
     prof = RandomProfile(FRA4, BAND, 2000, 8)
     plan = plan_run(train, BRIDGE, 40.0, 0.0, prof, S, 9.81)
-    from vbi_study.simulation import _prepared
+    from vbi_study.simulation import prepared_vehicle
 
-    x0, x1 = path_extent(_prepared(train, 9.81)[1]["offs"], 40.0, 0.0, plan.timing, S)
+    x0, x1 = path_extent(prepared_vehicle(train, 9.81)[1]["offs"], 40.0, 0.0, plan.timing, S)
     assert x0 < -default_approach(train, 40.0) - 250.0 and x1 > BRIDGE.span + 250.0
     x = np.linspace(x0, x1, 20001)
     exact, table = prof.evaluate(x), plan.irregularity.evaluate(x)

@@ -16,9 +16,9 @@ from functools import lru_cache
 import numpy as np
 
 from . import _kernel
-from .irregularity import Smooth
+from .irregularity import Smooth, TabulatedProfile
 from .response import ALL_METRICS, KERNEL_PEAKS, METRICS, derived_metrics, static_metrics
-from .simulation import SolverSettings, _method, _prepared, plan_run, surface_encoding
+from .simulation import SolverSettings, method_code, prepared_vehicle, deck_sections, plan_run, surface_encoding
 from .vehicles import GRAVITY
 
 
@@ -36,8 +36,48 @@ def supports(irregularity) -> bool:
     return surface_encoding(irregularity) is not None
 
 
+def _surface_key(irr):
+    """Runs whose surfaces compare equal plan alike (every ``Smooth()`` is one surface)."""
+    return "smooth" if isinstance(irr, Smooth) else irr
+
+
+def _simple(irr, acceleration, approach) -> bool:
+    """Whether a run's plan is the closed form of :func:`_plan_speeds`: constant speed, and a
+    smooth surface or one that starts on the span, so that there is no approach and no initial
+    state (:func:`~vbi_study.simulation.plan_run` gives ``k_entry = 0``, ``init = False``)."""
+    if acceleration != 0.0 or hasattr(irr, "covering") or isinstance(irr, TabulatedProfile):
+        return False
+    if approach is not None and not approach >= 0.0:
+        return False
+    start = getattr(irr, "support_start", None)
+    return start is not None and start > 0.0
+
+
+@lru_cache(maxsize=256)
+def _tail(solver, bridge):
+    return solver.tail_time(bridge)
+
+
+@lru_cache(maxsize=256)
+def _section_shapes(bridge, solver):
+    x = deck_sections(bridge, solver)
+    return x, bridge.mode_shapes(x, solver.modes)
+
+
+def _plan_speeds(arr, length, bridge, speeds, solver):
+    """:func:`~vbi_study.simulation.plan_run` of runs at constant ``speeds`` (an array) whose
+    surface starts on the span (:func:`_simple`), with the same float operations:
+    ``(t_cross, nsteps, car_in, car_out)``."""
+    t_cross = (bridge.span + length) / speeds
+    after = np.maximum(1, np.ceil((t_cross + _tail(solver, bridge)) / solver.dt - 1e-9)).astype(np.int64)
+    slack = 1e-12
+    car_in = np.maximum(arr["car_front"], 0.0)[None, :] / speeds[:, None]
+    car_out = (bridge.span + arr["car_rear"])[None, :] / speeds[:, None]
+    return t_cross, after, car_in * (1.0 - slack), car_out * (1.0 + slack)
+
+
 def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY,
-                   extended: bool = False, plans=None) -> np.ndarray:
+                   extended: bool = False, plans=None, steps=None) -> np.ndarray:
     """Peaks of each run: columns :data:`~vbi_study.response.METRICS` (the paper's seven), or
     with ``extended`` :data:`~vbi_study.response.ALL_METRICS`.
 
@@ -45,17 +85,37 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     ``(bridge, speed, acceleration, irregularity, dt, approach)``; ``dt`` may be None for
     ``solver.dt`` and ``approach`` None for the default.  Inputs are assumed valid (the pipeline
     validates them first).  ``plans`` may hold each run's :func:`~vbi_study.simulation.plan_run`
-    already made (with the run's own solver settings), e.g. to report its number of steps.
+    already made (with the run's own solver settings).  ``steps``, a list, receives each run's
+    number of steps.
+
+    Runs at constant speed on a surface that starts on the span (the common sweep) are planned
+    together in closed form; the others one by one with :func:`~vbi_study.simulation.plan_run`.
     """
-    vm, arr = _prepared(vehicle, gravity)
+    vm, arr = prepared_vehicle(vehicle, gravity)
     n = solver.modes
     ncar = len(arr["cdof"])
     N = vm.n_dof + n
+    M = len(runs)
     solvers: dict = {}
-    groups: dict = {}
-    planned, plans = plans, []
+    # ---- per-run plan, as columns ---------------------------------------------------------
+    bridges: dict = {}
+    b_of = np.empty(M, dtype=np.int64)
+    speed, acc, dtv = np.empty(M), np.empty(M), np.empty(M)
+    t_cross, nsteps = np.empty(M), np.empty(M, dtype=np.int64)
+    k_entry = np.zeros(M, dtype=np.int64)
+    car_in, car_out = np.empty((M, ncar)), np.empty((M, ncar))
+    init = np.zeros(M, dtype=np.bool_)
+    U0, V0, A0 = (np.zeros((M, N)) for _ in range(3))
+    kind = np.zeros(M, dtype=np.int64)
+    par = np.zeros((M, 3))
+    tab_ptr = np.zeros(M, dtype=np.int64)
+    tab_len = np.full(M, 2, dtype=np.int64)
+    tables, table_at = [np.zeros((2, 4))], {}
+    rows = 2
+    simple: dict = {}
+    encodings: dict = {}
     for i, run in enumerate(runs):
-        bridge, speed, a, irr, dt = run[:5]
+        bridge, v, a, irr, dt = run[:5]
         approach = run[5] if len(run) > 5 else None
         irr = Smooth() if irr is None else irr
         if not supports(irr):
@@ -64,71 +124,72 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
         s = solvers.get(dt) or solvers.setdefault(dt, solver if dt == solver.dt else SolverSettings(
             method=solver.method, dt=dt, modes=n, theta=solver.theta, beta=solver.beta,
             gamma=solver.gamma, tail=solver.tail, sections=solver.sections))
-        plan = planned[i] if planned is not None else plan_run(vehicle, bridge, float(speed), float(a), irr, s,
-                                                               gravity, approach)
-        plans.append(plan)
-        key = (bridge, float(speed), float(a), dt, plan.timing.k_entry)
-        groups.setdefault(key, []).append(i)
-    G = len(groups)
-    order = np.empty(len(runs), dtype=np.int64)
-    start = np.zeros(G + 1, dtype=np.int64)
+        b_of[i] = bridges.setdefault(bridge, len(bridges))
+        speed[i], acc[i], dtv[i] = v, a, dt
+        if plans is None and _simple(irr, float(a), approach):
+            simple.setdefault((bridge, _surface_key(irr), dt), (irr, s, []))[2].append(i)
+            continue
+        plan = plans[i] if plans is not None else plan_run(vehicle, bridge, float(v), float(a), irr, s,
+                                                          gravity, approach)
+        t_cross[i], nsteps[i], k_entry[i] = plan.timing.t_cross, plan.timing.nsteps, plan.timing.k_entry
+        car_in[i], car_out[i] = plan.car_in, plan.car_out
+        init[i] = plan.init
+        U0[i], V0[i], A0[i] = plan.U0, plan.V0, plan.A0
+        kind[i], par[i], table = surface_encoding(plan.irregularity)
+        if kind[i] == _kernel.TABLE:
+            key = id(table)
+            if key not in table_at:
+                table_at[key] = rows
+                tables.append(table)
+                rows += table.shape[0]
+            tab_ptr[i], tab_len[i] = table_at[key], table.shape[0]
+    for (bridge, _, dt), (irr, s, members) in simple.items():
+        idx = np.asarray(members, dtype=np.int64)
+        t_cross[idx], nsteps[idx], car_in[idx], car_out[idx] = _plan_speeds(arr, vm.length, bridge, speed[idx], s)
+        enc = encodings.get(_surface_key(irr)) or encodings.setdefault(_surface_key(irr), surface_encoding(irr))
+        kind[idx], par[idx] = enc[0], enc[1]
+    if steps is not None:
+        steps.extend(nsteps.tolist())
+    # ---- groups of runs that share every matrix (bridge, speed, acceleration, dt, approach) and
+    # the start (from rest, or from a given state) ---------------------------------------------
+    order = np.lexsort((init, k_entry, dtv, acc, speed, b_of))
+    key = np.stack([b_of[order], speed[order], acc[order], dtv[order], k_entry[order], init[order]], axis=1)
+    new = np.ones(M, dtype=np.bool_)
+    if M > 1:
+        new[1:] = np.any(key[1:] != key[:-1], axis=1)
+    first = order[new]  # a representative run of each group
+    start = np.append(np.flatnonzero(new), M).astype(np.int64)
+    G = len(first)
+    blist = list(bridges)
     kw, Mb, Cb, Kb = (np.empty((G, n)) for _ in range(4))
-    v0, acc, L, EI, dts, t_cross = (np.empty(G) for _ in range(6))
-    nsteps, k_entry = np.empty(G, dtype=np.int64), np.empty(G, dtype=np.int64)
-    init = np.zeros(G, dtype=np.bool_)
-    car_in, car_out = np.zeros((G, ncar)), np.zeros((G, ncar))
+    L, EI = np.empty(G), np.empty(G)
     S = solver.section_count()
     sec_x, sec_phi = np.empty((G, S)), np.empty((G, S, n))
-    kind = np.zeros(len(runs), dtype=np.int64)
-    par = np.zeros((len(runs), 3))
-    tab_ptr = np.zeros(len(runs), dtype=np.int64)
-    tab_len = np.full(len(runs), 2, dtype=np.int64)
-    U0, V0, A0 = (np.zeros((len(runs), N)) for _ in range(3))
-    tables, table_at = [np.zeros((2, 4))], {}
-    rows = 2
-    pos = 0
-    for g, ((bridge, speed, a, dt, _), members) in enumerate(groups.items()):
-        kw[g], Mb[g], Cb[g], Kb[g] = _modal(bridge, n)
-        p0 = plans[members[0]]
-        t_cross[g], nsteps[g], k_entry[g] = p0.timing.t_cross, p0.timing.nsteps, p0.timing.k_entry
-        v0[g], acc[g], L[g], EI[g], dts[g] = speed, a, bridge.span, bridge.EI, dt
-        init[g] = p0.init
-        car_in[g], car_out[g] = p0.car_in, p0.car_out
-        sec_x[g] = p0.sections
-        sec_phi[g] = bridge.mode_shapes(p0.sections, n)
-        for i in members:
-            plan = plans[i]
-            order[pos] = i
-            kind[pos], par[pos], table = surface_encoding(plan.irregularity)
-            if kind[pos] == _kernel.TABLE:
-                key = id(table)
-                if key not in table_at:
-                    table_at[key] = rows
-                    tables.append(table)
-                    rows += table.shape[0]
-                tab_ptr[pos], tab_len[pos] = table_at[key], table.shape[0]
-            U0[pos], V0[pos], A0[pos] = plan.U0, plan.V0, plan.A0
-            pos += 1
-        start[g + 1] = pos
+    gb = b_of[first]
+    for b, bridge in enumerate(blist):
+        sel = gb == b
+        kw[sel], Mb[sel], Cb[sel], Kb[sel] = _modal(bridge, n)
+        L[sel], EI[sel] = bridge.span, bridge.EI
+        sec_x[sel], sec_phi[sel] = _section_shapes(bridge, solver)
     tab = np.ascontiguousarray(np.concatenate(tables)) if len(tables) > 1 else tables[0]
-    out = np.empty((len(runs), _kernel.N_PEAKS))
-    method, p1, p2 = _method(solver)
-    _kernel.batch_peaks(method, p1, p2, start, dts, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb,
+    out = np.empty((M, _kernel.N_PEAKS))
+    method, p1, p2 = method_code(solver)
+    _kernel.batch_peaks(method, p1, p2, start, dtv[first], nsteps[first], k_entry[first], speed[first],
+                        acc[first], L, kw, Mb, Cb, Kb,
                         arr["offs"], arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"],
                         arr["pidx"], arr["adof"], arr["KG2"], arr["CG2"], arr["Mv2"], arr["Cv2"],
-                        arr["Kv2"], arr["cdof"], car_in, car_out, kind, par, tab, tab_ptr, tab_len,
-                        init, U0, V0, A0, t_cross, arr["a1"], EI, sec_phi, sec_x, out, extended)
+                        arr["Kv2"], arr["cdof"], np.ascontiguousarray(car_in[first]),
+                        np.ascontiguousarray(car_out[first]), kind[order], par[order], tab,
+                        tab_ptr[order], tab_len[order], init[first], U0[order], V0[order], A0[order],
+                        t_cross[first], arr["a1"], EI, sec_phi, sec_x, out, extended)
     result = np.empty_like(out)
     result[order] = out
     if not extended:
         return result[:, :len(METRICS)]
-    full = np.empty((len(runs), len(ALL_METRICS)))
-    col = {m: i for i, m in enumerate(ALL_METRICS)}
-    static = {}  # once per distinct bridge: it depends on the loads and the span only
-    for i, run in enumerate(runs):
-        bridge = run[0]
-        st = static.get(bridge) or static.setdefault(bridge, static_metrics(arr["offs"], arr["P"], bridge))
-        row = derived_metrics(dict(zip(KERNEL_PEAKS, result[i]), **st))
-        for m, v in row.items():
-            full[i, col[m]] = float(v)
-    return full
+    cols = dict(zip(KERNEL_PEAKS, result.T))
+    # static peaks once per distinct bridge: they depend on the loads and the span only
+    static = [static_metrics(arr["offs"], arr["P"], bridge) for bridge in blist]
+    for m in static[0] if static else ():
+        cols[m] = np.array([st[m] for st in static], dtype=float)[b_of]
+    derived_metrics(cols)
+    return np.stack([np.asarray(cols[m], dtype=float) for m in ALL_METRICS], axis=1)

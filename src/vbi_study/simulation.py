@@ -164,7 +164,9 @@ def approach_time(distance: float, speed: float, acceleration: float = 0.0) -> f
 
 
 @lru_cache(maxsize=128)
-def _prepared(vehicle, gravity: float):
+def prepared_vehicle(vehicle, gravity: float):
+    """``(VehicleMatrices, arrays)``: the vehicle's matrices and the kernel's per-axle and per-car
+    arrays (coupling pattern, 2x2 car blocks, car extents, slowest decay rate), cached."""
     vm = vehicle_matrices(vehicle, gravity)
     na = vm.n_axles
     coupled = (vm.Mw != 0) | (vm.Ks != 0) | (vm.Cs != 0)
@@ -222,7 +224,7 @@ def decay_time(vehicle, gravity: float = GRAVITY) -> float:
     """Time [s] in which the slowest suspension mode of any car decays to :data:`APPROACH_DECAY`
     of its start-up amplitude, ``ln(1 / APPROACH_DECAY) / min(zeta_k omega_k)`` (0 for moving
     forces and for undamped cars, whose transient never decays)."""
-    _, arr = _prepared(vehicle, gravity)
+    _, arr = prepared_vehicle(vehicle, gravity)
     rate = arr["decay"]
     if not np.isfinite(rate) or rate <= 0.0:
         return 0.0
@@ -253,22 +255,36 @@ def resolve_approach(vehicle, speed: float, acceleration: float, gravity: float,
     return non_negative("approach", approach)
 
 
-def _check_resolution(bridge, solver, speed, irregularity, stacklevel=3):
+def mode_resolution(bridge, solver) -> str | None:
+    """The :class:`ResolutionWarning` message when ``solver.dt`` resolves the highest mode with
+    fewer than 10 steps per period, else None."""
     wn = bridge.circular_frequencies(solver.modes)[-1]
     steps_per_period = 2.0 * np.pi / (wn * solver.dt)
     if steps_per_period < 10.0:
-        warnings.warn(
-            f"solver.dt = {solver.dt:g} s resolves the highest mode ({solver.modes}, "
-            f"{wn / 2 / np.pi:.4g} Hz) with {steps_per_period:.3g} steps per period (< 10); "
-            "its response is filtered by the integrator", ResolutionWarning, stacklevel=stacklevel)
+        return (f"solver.dt = {solver.dt:g} s resolves the highest mode ({solver.modes}, "
+                f"{wn / 2 / np.pi:.4g} Hz) with {steps_per_period:.3g} steps per period (< 10); "
+                "its response is filtered by the integrator")
+    return None
+
+
+def wavelength_resolution(irregularity, speed: float, dt: float) -> str | None:
+    """The :class:`ResolutionWarning` message when ``dt`` crosses the shortest irregularity
+    wavelength at ``speed`` in fewer than 10 steps, else None."""
     lam = getattr(irregularity, "shortest_wavelength", np.inf)
     if np.isfinite(lam):
-        steps = lam / (speed * solver.dt)
+        steps = lam / (speed * dt)
         if steps < 10.0:
-            warnings.warn(
-                f"solver.dt = {solver.dt:g} s crosses the shortest irregularity wavelength "
-                f"({lam:g} m at {speed:g} m/s) in {steps:.3g} steps (< 10)",
-                ResolutionWarning, stacklevel=stacklevel)
+            return (f"solver.dt = {dt:g} s crosses the shortest irregularity wavelength "
+                    f"({lam:g} m at {speed:g} m/s) in {steps:.3g} steps (< 10)")
+    return None
+
+
+def warn_resolution(bridge, solver, speed, irregularity, stacklevel=3):
+    """Warn (:class:`ResolutionWarning`) with :func:`mode_resolution` and
+    :func:`wavelength_resolution`."""
+    for message in (mode_resolution(bridge, solver), wavelength_resolution(irregularity, speed, solver.dt)):
+        if message:
+            warnings.warn(message, ResolutionWarning, stacklevel=stacklevel)
 
 
 class Timing(NamedTuple):
@@ -296,7 +312,8 @@ def irregularity_samples(irregularity, offsets, speed, acceleration, times) -> n
     return np.ascontiguousarray(np.stack([r, r1, r2], axis=1))
 
 
-def _method(solver):
+def method_code(solver):
+    """``(kernel method, p1, p2)``: Wilson-theta with theta, or Newmark with beta and gamma."""
     if solver.method == "wilson-theta":
         return _kernel.WILSON, solver.theta, 0.0
     return _kernel.NEWMARK, solver.beta, solver.gamma
@@ -397,7 +414,7 @@ class RunPlan(NamedTuple):
 
 def plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity, approach=None) -> RunPlan:
     """Time grid, approach, initial state, windows and surface of one run (validated inputs)."""
-    vm, arr = _prepared(vehicle, gravity)
+    vm, arr = prepared_vehicle(vehicle, gravity)
     approach = resolve_approach(vehicle, speed, acceleration, gravity, approach, irregularity)
     timing = time_grid(vm.length, bridge, speed, acceleration, solver, approach)
     if not needs_approach(irregularity, vm, arr, speed, acceleration, timing, solver):
@@ -482,9 +499,9 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
     speed = positive("speed", speed)
     acceleration = finite("acceleration", acceleration)
     gravity = positive("gravity", gravity)
-    vm, arr = _prepared(vehicle, gravity)
+    vm, arr = prepared_vehicle(vehicle, gravity)
     if check_resolution:
-        _check_resolution(bridge, solver, speed, irregularity)
+        warn_resolution(bridge, solver, speed, irregularity)
     plan = plan_run(vehicle, bridge, speed, acceleration, irregularity, solver, gravity, approach)
     n = solver.modes
     timing, times, nsteps = plan.timing, plan.times, plan.timing.nsteps
@@ -506,7 +523,7 @@ def simulate(vehicle, bridge: Bridge, speed: float, *, acceleration: float = 0.0
     A = np.empty((1, nsteps + 1, N))
     Q = np.empty((1, nsteps + 1, na))
     U[0, 0], V[0, 0], A[0, 0] = plan.U0, plan.V0, plan.A0
-    method, p1, p2 = _method(solver)
+    method, p1, p2 = method_code(solver)
     peaks = np.empty((1, _kernel.N_PEAKS))
     sec_x = plan.sections
     sec_phi = np.ascontiguousarray(bridge.mode_shapes(sec_x, n))

@@ -11,7 +11,7 @@ the time-dependent system matrices of Eq. (50) are built; a train stacks them bl
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Union
 
 import numpy as np
@@ -263,3 +263,7 @@ def vehicle_matrices(vehicle, gravity: float = GRAVITY) -> VehicleMatrices:
         raise ValueError(f"vehicle: unsupported model {vehicle!r}")
     positive("gravity", gravity)
     return vehicle.matrices(gravity)
+
+
+#: The parameters of a :class:`FreightCar`, in field order (what a study gives for a freight car).
+FREIGHT_KEYS = tuple(f.name for f in fields(FreightCar))

@@ -33,7 +33,7 @@ from ..response import ALL_METRICS
 def _repo() -> Path:
     """The checkout holding studies/ and benchmarks/ (the working directory, or this source tree)."""
     for root in (Path.cwd(), Path(__file__).resolve().parents[3]):
-        if (root / "benchmarks" / "sweep-100k.yaml").exists():
+        if (root / "benchmarks" / "sweep-1m.yaml").exists():
             return root
     raise ValueError("run `vbi-study bench` from the repository root (needs benchmarks/ and studies/)")
 
@@ -103,7 +103,7 @@ def paper_case_ratio(modes, n_fast=2000, n_base=8, repeats=REPEATS, shared=True)
 def _study_items(vehicle: str, irregularity: str, count: int):
     """Worker items (run id, case, grid columns) of a study: the paper bridge, n = 5, dt = 0.002 s,
     ``count`` runs at speeds 10-40 m/s (each at its own speed), built by the study loader."""
-    from .runner import column_name
+    from .columns import column_name
     from .study import load_study
 
     text = (f"name: bench\nvehicle: {vehicle}\nbridge: {{preset: lou-zeng-2007}}\nspeed: 20.0\n"
@@ -131,6 +131,81 @@ def random_vs_dip(vehicle: str, count: int, repeats: int):
     run_batch(rand[:1], False)
     return (_times(lambda: run_batch(dip, False), repeats) / count,
             _times(lambda: run_batch(rand, False), repeats) / count)
+
+
+#: Target of the pipeline's overhead over the kernel's own time on the end-to-end workload.
+OVERHEAD_TARGET = 0.25
+E2E_RUNS = 20000
+
+E2E_STUDY = """name: e2e-n{modes}-{count}
+vehicle: {{preset: lou-zeng-2007}}
+bridge: {{preset: lou-zeng-2007}}
+speed: 28.0
+irregularity: {{kind: cosine-dip, depth: 1.0e-3, length: 3.0, position: 10.0}}
+solver: {{method: wilson-theta, theta: 1.4, dt: 0.005, modes: {modes}}}
+grid:
+  speed: {{linspace: [24.0, 32.0, {count}]}}
+"""
+
+
+def _e2e_runs(study_path):
+    """The runs of an end-to-end study as ``crossing_peaks`` takes them (built by the loader)."""
+    from .build import build_models
+    from .study import load_study
+
+    runs = []
+    for _, _, case in load_study(study_path).cases():
+        m = build_models(case)
+        runs.append((m["bridge"], m["speed"], m["acceleration"], m["irregularity"], None, m["approach"]))
+    return m["vehicle"], m["solver"], runs
+
+
+def kernel_seconds(vehicle, runs, solver):
+    """Seconds spent inside the compiled kernel (``_kernel.batch_peaks``) for ``runs``."""
+    from .. import _kernel
+
+    spent = [0.0]
+    inner = _kernel.batch_peaks
+
+    def timed(*args):
+        t0 = time.perf_counter()
+        inner(*args)
+        spent[0] += time.perf_counter() - t0
+
+    _kernel.batch_peaks = timed
+    try:
+        crossing_peaks(vehicle, runs, solver, extended=True)
+    finally:
+        _kernel.batch_peaks = inner
+    return spent[0]
+
+
+def end_to_end(modes, count, repeats, n_base, tmp):
+    """``vbi-study run --jobs 1`` on ``count`` runs of the paper case, each at its own speed:
+    ``(e2e per run, kernel per run, baseline per run)`` [s], each an array over the repeats.  The
+    start-up (the same command on a one-run study) is subtracted from every wall time."""
+    tmp = Path(tmp)
+    big, one = tmp / f"e2e-{modes}-{count}.yaml", tmp / f"e2e-{modes}-1.yaml"
+    big.write_text(E2E_STUDY.format(modes=modes, count=count))
+    one.write_text(E2E_STUDY.format(modes=modes, count=1))
+    out = tmp / "e2e-out"
+    args = ["--out", str(out), "-q", "--force", "--jobs", "1"]
+    run_cli(["run", str(one)] + args)  # warm the compile cache
+    vehicle, solver, runs = _e2e_runs(big)
+    e2e, kern, base = [], [], []
+    for _ in range(repeats):
+        start = run_cli(["run", str(one)] + args)[0]
+        wall = run_cli(["run", str(big)] + args)[0]
+        e2e.append((wall - start) / (count - 1))
+        kern.append(kernel_seconds(vehicle, runs, solver) / count)
+    picks = [runs[i] for i in np.linspace(0, count - 1, n_base).astype(int)]
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for bridge, v, a, irr, _, approach in picks:
+            simulate_reference(vehicle, bridge, v, acceleration=a, irregularity=irr, solver=solver,
+                               approach=approach).peaks()
+        base.append((time.perf_counter() - t0) / n_base)
+    return np.array(e2e), np.array(kern), np.array(base)
 
 
 def _slope(x, y):
@@ -241,15 +316,36 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
         lines.append(f"| {name} | {_spread(td, unit=1e3, fmt='{:.2f}')} | {_spread(tr, unit=1e3, fmt='{:.1f}')} | "
                      f"{ratio:.1f}x | <= {RANDOM_TARGET:.0f}x | {'yes' if ratio <= RANDOM_TARGET else 'no'} |")
     ncores = os.cpu_count()
-    lines += ["", "## End to end and large models", "", "| workload | measured | target | met |", "|---|---:|---:|---|"]
+    count = 2000 if quick else E2E_RUNS
+    lines += ["", f"## End to end: `vbi-study run --jobs 1`, {count} runs each at its own speed", "",
+              "The paper car over the paper bridge on a 1 mm, 3 m dip, dt = 0.005 s, speeds 24-32 m/s "
+              "(`E2E_STUDY` in `vbi_study/pipeline/bench.py`; the study default tail of three periods of mode 1). "
+              "Per run: the wall time of `vbi-study run STUDY --jobs 1 --force` (a subprocess: loading, "
+              "expansion, the worker process, Parquet written) less the same command on a one-run study "
+              "(start-up), over the runs. Kernel: the time inside the compiled kernel for the same runs, in this "
+              "process. Overhead: end to end over kernel, less 1. Baseline: `vbi_study.reference` on 8 of the "
+              "runs, in this process.", "",
+              "| modes | baseline per run [ms] | end to end per run [us] | kernel per run [us] | overhead (median) "
+              "| target | ratio baseline / end to end (median) | target | met |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (1, 5, 15):
+            e2e, kern, base = end_to_end(n, count, reps, 8 if not quick else 2, tmp)
+            over = np.median(e2e) / np.median(kern) - 1.0
+            ratio = np.median(base) / np.median(e2e)
+            ok = ratio >= TARGETS[n] and over <= OVERHEAD_TARGET
+            lines.append(f"| n = {n} | {_spread(base, unit=1e3, fmt='{:.1f}')} | {_spread(e2e)} | {_spread(kern)} | "
+                         f"{100 * over:.0f} % | <= {100 * OVERHEAD_TARGET:.0f} % | {ratio:.0f}x | >= {TARGETS[n]:.0f}x | "
+                         f"{'yes' if ok else 'no'} |")
+    lines += ["", "## Large sweeps and single runs", "", "| workload | measured | target | met |", "|---|---:|---:|---|"]
     repo = _repo()
     with tempfile.TemporaryDirectory() as tmp:
         if not quick:
-            wall, rss, msg = run_cli(["run", str(repo / "benchmarks" / "sweep-100k.yaml"), "--out", tmp])
-            lines.append(f"| sweep of 100 000 runs (n = 5, speed x damping x dip length), `vbi-study run` with "
-                         f"`--jobs -1` (all {ncores} cores), Parquet written, progress shown, timed once | {wall:.1f} s "
-                         f"wall, peak RSS {rss / 2**20:.0f} MiB (process tree) | <= 60 s, <= 2 GB | "
-                         f"{'yes' if wall <= 60 and rss <= 2e9 else 'no'} |")
+            wall, rss, msg = run_cli(["run", str(repo / "benchmarks" / "sweep-1m.yaml"), "--out", tmp])
+            lines.append(f"| sweep of 1 000 000 runs (`benchmarks/sweep-1m.yaml`: n = 5, speed x damping x dip length), "
+                         f"`vbi-study run` with `--jobs -1` (all {ncores} cores), Parquet streamed, progress shown, "
+                         f"timed once | {wall:.0f} s wall, peak RSS {rss / 2**20:.0f} MiB (process tree) | <= 600 s, "
+                         f"<= 2 GB | {'yes' if wall <= 600 and rss <= 2e9 else 'no'} |")
         # the very first run compiles the kernel: an empty numba cache folder makes every run a first one
         with tempfile.TemporaryDirectory() as cache:
             cold, _, _ = run_cli(["run", str(repo / "studies" / "paper-table1.yaml"), "--out", tmp, "-q", "--force"],

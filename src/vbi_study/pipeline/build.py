@@ -12,8 +12,7 @@ from .._validate import finite, positive
 from ..bridge import Bridge
 from ..irregularity import CosineDip, Smooth
 from ..simulation import SolverSettings
-from ..vehicles import FreightCar, MovingForces, Train
-from .study import FREIGHT_KEYS
+from ..vehicles import FREIGHT_KEYS, FreightCar, MovingForces, Train
 
 #: folder that relative input paths (``vehicle.path``, ``irregularity.path``) resolve from: the
 #: study file's folder, set by :func:`inputs_from` where a study's cases are built

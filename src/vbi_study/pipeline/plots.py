@@ -265,7 +265,7 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
     title."""
     from .. import design
     from .columns import label as _label
-    from .sweeps import (_groups, _vehicle_from_row, across_seeds, first_frequency, group_columns, is_passenger,
+    from .sweeps import (grouped, vehicle_from_row, across_seeds, first_frequency, group_columns, is_passenger,
                          regular_spacing)
 
     stat = stat or design.DEFAULT_STATISTIC
@@ -281,7 +281,7 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
     if not metrics:
         raise ValueError(f"{result}: none of the requested metrics has a value in the stored runs")
     plt = _plt()
-    curves = list(_groups(df, cols))
+    curves = list(grouped(df, cols))
     # a sweep over a whole section (irregularity:) is named by the leaves that tell its entries apart
     leaves = {c: leaf_columns(df, c, minimal=True) for c in cols if c in df and is_section(df[c])}
 
@@ -303,7 +303,7 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
         g = across_seeds(raw, stat, metrics)
         label = texts[ci] or None
         color = colors[ci % len(colors)]
-        vehicle = _vehicle_from_row(first, manifest.get("base_case", {}))
+        vehicle = vehicle_from_row(first, manifest.get("base_case", {}))
         d = regular_spacing(vehicle) if vehicle else None
         bridge = {k[7:]: first[k] for k in first.index if k in ("bridge_span", "bridge_E", "bridge_I", "bridge_mass")}
         marks = []
@@ -315,7 +315,7 @@ def envelopes(result, metrics, output=None, title=None, stat=None):
             for v in marks:
                 ax.axvline(v, color=color, ls=":", lw=0.8)
     # EN 1990 comfort levels are for passenger cars only
-    passenger = is_passenger(_vehicle_from_row(df.iloc[0], manifest.get("base_case", {})))
+    passenger = is_passenger(vehicle_from_row(df.iloc[0], manifest.get("base_case", {})))
     for ax, m in zip(axes, metrics):
         if m in ("bridge_mid_acc_max", "deck_acc_max"):
             for track, lim in design.DECK_ACCELERATION_LIMIT.items():

@@ -154,7 +154,7 @@ def envelope_data(result, metrics, figure_path):
     import pandas as pd
 
     from .store import Store
-    from .sweeps import _groups, group_columns
+    from .sweeps import grouped, group_columns
 
     store = Store(Path(result))
     df = store.read_summary()
@@ -162,7 +162,7 @@ def envelope_data(result, metrics, figure_path):
     cols = group_columns(store.read_manifest().get("grid_keys", []))
     metrics = [m for m in metrics if m in df.columns and df[m].notna().any()]
     parts = []
-    for key, raw in _groups(df, cols):
+    for key, raw in grouped(df, cols):
         g = raw.groupby("speed", as_index=False)[metrics].mean().sort_values("speed")
         g.insert(0, "curve", ", ".join(f"{c}={k}" for c, k in zip(cols, key)) or "all")
         parts.append(g)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..response import ALL_METRICS, run_flags
+from .columns import column_name
 
 
 
@@ -35,10 +36,6 @@ def flatten(case: dict, prefix: str = "") -> dict:
         else:
             out[name] = v
     return out
-
-
-def column_name(key: str) -> str:
-    return key.replace(".", "_")
 
 
 def _simulate_case(case: dict):
@@ -62,6 +59,8 @@ def run_one(run_id: str, case: dict, histories: bool):
         row.update(run_flags(peaks))
         row["status"] = "ok"
         row["error"] = ""
+        if non_finite([peaks[m] for m in ALL_METRICS])[0]:
+            row.update({m: math.nan for m in ALL_METRICS}, status="failed", error=NON_FINITE)
         row["warnings"] = "; ".join(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
         row["n_steps"] = len(resp.t) - 1
         if histories:
@@ -89,73 +88,182 @@ def _failed(run_id, exc):
     return row, None
 
 
-def _batch_key(case):
+class _Memo:
+    """Per-batch caches keyed by the identity of the case sections.  The expansion shares one
+    dict per distinct section value between runs, and a pickled batch keeps that sharing, so
+    each distinct section is flattened, hashed or built once per batch, not once per run."""
+
+    def __init__(self):
+        self.store = {}
+
+    def get(self, what, obj, make):
+        key = (what, id(obj))
+        hit = self.store.get(key)
+        if hit is None:
+            hit = self.store[key] = (obj, make(obj))  # keeps obj alive: ids stay unique
+        return hit[1]
+
+
+def _batch_key(case, memo):
     """Runs that share vehicle, gravity and integrator (all but dt) go through one kernel call."""
-    s = dict(case["solver"])
-    s.pop("dt")
-    return json.dumps([case["vehicle"], case["gravity"], s], sort_keys=True)
+    def solver_key(s):
+        s = dict(s)
+        s.pop("dt")
+        return json.dumps(s, sort_keys=True)
+
+    return (memo.get("vehicle-key", case["vehicle"], lambda v: json.dumps(v, sort_keys=True)),
+            float(case["gravity"]), memo.get("solver-key", case["solver"], solver_key))
 
 
-def run_peaks_batch(items):
+class Part:
+    """What a worker sends back for one batch: the runs of the batch kernel as columns (one
+    list per summary column), the others as ``(row, histories)`` pairs."""
+
+    def __init__(self, columns=None, rows=None):
+        self.columns = columns or {}
+        self.rows = rows or []
+
+    def __len__(self):
+        return len(self.columns.get("run_id", ())) + len(self.rows)
+
+
+def _failed_group(out, members, exc):
+    out.extend(_failed(rid, exc) for rid, _ in members)
+
+
+def run_peaks_batch(items, memo=None):
     """Peaks of many smooth, cosine-dip or random-track runs through
-    :func:`vbi_study.batch.crossing_peaks`."""
+    :func:`vbi_study.batch.crossing_peaks`: a :class:`Part` whose columns hold the metrics,
+    flags, status and step count of every run that ran, and whose rows hold the failures."""
     from ..batch import crossing_peaks
-    from ..simulation import (ModelValidityWarning, ResolutionWarning, _check_resolution, plan_run,
-                              warn_contact_loss)
     from .build import build_bridge, build_irregularity, build_models
 
-    out = []
-    groups: dict[str, list] = {}
+    memo = memo or _Memo()
+    failed: list = []
+    groups: dict = {}
     for rid, case in items:
-        groups.setdefault(_batch_key(case), []).append((rid, case))
-    bridges: dict = {}
+        groups.setdefault(_batch_key(case, memo), []).append((rid, case))
+    cols: dict[str, list] = {"run_id": [], "warnings": [], "n_steps": [], "elapsed_s": []}
+    metrics = []
+
+    def built(what, spec, make):
+        try:
+            return memo.get(what, spec, make), None
+        except Exception as exc:  # every run sharing the section fails the same way
+            return None, exc
+
     for members in groups.values():
         t0 = time.perf_counter()
         try:
             first = build_models(members[0][1])
         except Exception as exc:  # the whole group shares the failing vehicle or solver
-            out.extend(_failed(rid, exc) for rid, _ in members)
+            _failed_group(failed, members, exc)
             continue
         vehicle, solver, gravity = first["vehicle"], first["solver"], first["gravity"]
-        runs, ok, plans = [], [], []
+        runs, ok = [], []
         for rid, case in members:
-            try:
-                key = json.dumps(case["bridge"], sort_keys=True)
-                bridge = bridges.get(key) or bridges.setdefault(key, build_bridge(case["bridge"]))
-                irr = build_irregularity(case["irregularity"])
-                speed, acc, dt = float(case["speed"]), float(case["acceleration"]), float(case["solver"]["dt"])
-                if not (speed > 0 and math.isfinite(speed)):
-                    raise ValueError(f"speed must be positive, got {speed!r}")
-                if not (dt > 0 and math.isfinite(dt)):
-                    raise ValueError(f"solver.dt must be positive, got {dt!r}")
-                s = solver if dt == solver.dt else type(solver)(**{**solver.__dict__, "dt": dt})
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always", ResolutionWarning)
-                    _check_resolution(bridge, s, speed, irr)
-                plan = plan_run(vehicle, bridge, speed, acc, irr, s, gravity, case.get("approach"))
-                runs.append((bridge, speed, acc, irr, dt, case.get("approach")))
-                plans.append(plan)
-                ok.append((rid, [f"{w.category.__name__}: {w.message}" for w in caught]))
-            except Exception as exc:
-                out.append(_failed(rid, exc))
+            bridge, exc = built("bridge", case["bridge"], build_bridge)
+            irr, exc2 = built("irregularity", case["irregularity"], build_irregularity)
+            speed, acc, dt = case["speed"], case["acceleration"], case["solver"]["dt"]
+            exc = exc or exc2
+            if exc is None and not (speed > 0 and math.isfinite(speed)):
+                exc = ValueError(f"speed must be positive, got {speed!r}")
+            if exc is None and not (dt > 0 and math.isfinite(dt)):
+                exc = ValueError(f"solver.dt must be positive, got {dt!r}")
+            if exc is not None:
+                failed.append(_failed(rid, exc))
+                continue
+            runs.append((bridge, float(speed), float(acc), irr, float(dt), case.get("approach")))
+            ok.append(rid)
         if not runs:
             continue
+        steps: list = []
         try:
-            peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True, plans=plans)
-        except Exception as exc:  # recorded, the other groups go on
-            out.extend(_failed(rid, exc) for rid, _ in ok)
-            continue
-        each = (time.perf_counter() - t0) / len(runs)
-        for (rid, warn), p, plan in zip(ok, peaks, plans):
-            values = dict(zip(ALL_METRICS, map(float, p)))
+            peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True, steps=steps)
+        except Exception as exc:  # e.g. one run that cannot be planned: each run alone
+            if len(runs) == 1:
+                failed.append(_failed(ok[0], exc))
+                continue
+            peaks, steps = [], []
+            for rid, run in zip(ok, runs):
+                try:
+                    st: list = []
+                    peaks.append(crossing_peaks(vehicle, [run], solver, gravity, extended=True, steps=st)[0])
+                    steps.append(st[0])
+                except Exception as exc1:
+                    failed.append(_failed(rid, exc1))
+                    peaks.append(None)
+                    steps.append(None)
+            keep = [i for i, p in enumerate(peaks) if p is not None]
+            ok, runs, steps = [ok[i] for i in keep], [runs[i] for i in keep], [steps[i] for i in keep]
+            peaks = np.array([peaks[i] for i in keep]).reshape(len(keep), len(ALL_METRICS))
+        warn = _run_warnings(runs, solver, peaks, memo)
+        each = (time.perf_counter() - t0) / max(len(runs), 1)
+        cols["run_id"] += ok
+        cols["warnings"] += warn
+        cols["n_steps"] += steps
+        cols["elapsed_s"] += [each] * len(ok)
+        metrics.append(peaks)
+    if cols["run_id"]:
+        values = np.concatenate(metrics)
+        bad = non_finite(values)
+        for i, m in enumerate(ALL_METRICS):
+            cols[m] = values[:, i]
+        cmin = cols["contact_force_min"]
+        cols["contact_loss"] = np.isfinite(cmin) & (cmin < 0.0)
+        status = np.where(bad, "failed", "ok").tolist()
+        cols["status"] = status
+        cols["error"] = ["" if not b else NON_FINITE for b in bad]
+        if bad.any():
+            for i, m in enumerate(ALL_METRICS):
+                cols[m] = np.where(bad, np.nan, cols[m])
+    return Part(cols if cols["run_id"] else None, failed)
+
+
+#: metrics every run must produce as finite numbers (the kernel's peaks of the bridge)
+_FINITE_REQUIRED = [ALL_METRICS.index(m) for m in ("bridge_mid_disp_max", "bridge_mid_acc_max",
+                                                    "bridge_mid_moment_max", "deck_acc_max", "deck_disp_max")]
+def non_finite(values) -> np.ndarray:
+    """Rows of ``values`` (columns :data:`ALL_METRICS`) that cannot be physics: a bridge peak
+    that is not a finite number, or any infinite metric (NaN is "not in its window", e.g. the car
+    metrics of moving forces)."""
+    values = np.atleast_2d(values)
+    return ~np.all(np.isfinite(values[:, _FINITE_REQUIRED]), axis=1) | np.any(np.isinf(values), axis=1)
+
+
+NON_FINITE = ("non-finite result: the response overflowed or is not a number (the inputs are "
+              "outside the range where the model holds)")
+
+
+def _run_warnings(runs, solver, peaks, memo):
+    """The warnings of each run, as the one-by-one path records them: resolution of the highest
+    mode (once per bridge and dt) and of the shortest wavelength, and contact loss."""
+    from ..simulation import (ModelValidityWarning, ResolutionWarning, mode_resolution,
+                              wavelength_resolution, warn_contact_loss)
+
+    res, model = ResolutionWarning.__name__, ModelValidityWarning.__name__
+    out = []
+    cmin = peaks[:, ALL_METRICS.index("contact_force_min")]
+    for (bridge, speed, acc, irr, dt, _), c in zip(runs, cmin):
+        key = ("mode-resolution", bridge, solver.modes, dt)
+        w = memo.store.get(key)
+        if w is None:
+            m = mode_resolution(bridge, solver if dt == solver.dt else _with_dt(solver, dt))
+            w = memo.store[key] = [f"{res}: {m}"] if m else []
+        m = wavelength_resolution(irr, speed, dt)
+        if m:
+            w = w + [f"{res}: {m}"]
+        if c < 0.0:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", ModelValidityWarning)
-                warn_contact_loss(values["contact_force_min"])
-            warn = "; ".join(dict.fromkeys(warn + [f"{w.category.__name__}: {w.message}" for w in caught]))
-            row = {"run_id": rid, **values, **run_flags(values), "status": "ok", "error": "",
-                   "warnings": warn, "n_steps": int(plan.timing.nsteps), "elapsed_s": each}
-            out.append((row, None))
+                warn_contact_loss(float(c))
+            w = w + [f"{model}: {x.message}" for x in caught]
+        out.append("; ".join(dict.fromkeys(w)) if len(w) > 1 else (w[0] if w else ""))
     return out
+
+
+def _with_dt(solver, dt):
+    return type(solver)(**{**solver.__dict__, "dt": dt})
 
 
 #: surfaces whose peak-only runs take the batch kernel (:func:`vbi_study.batch.supports`)
@@ -163,22 +271,57 @@ FAST_KINDS = ("smooth", "cosine-dip", "random")
 
 
 def run_batch(items, histories: bool):
-    """Worker entry point: a list of (run_id, case, grid columns) -> list of (row, histories).
+    """Worker entry point: a list of (run_id, case, grid columns) -> :class:`Part`.
 
     Runs without histories on a smooth, cosine-dip or random surface take the batch kernel; the
-    rest (histories, sampled profiles) run one by one through ``simulate``.  Each row
-    carries the flattened case and the grid columns."""
+    rest (histories, sampled profiles) run one by one through ``simulate``.  Each row carries
+    the flattened case and the grid columns; each distinct combination of case sections is
+    flattened once per batch."""
+    memo = _Memo()
     fast, slow = [], []
-    meta = {}
+    where = {}  # run id -> (flattened sections, scalar columns)
     for rid, case, gcols in items:
-        meta[rid] = {**flatten(case), **gcols}
+        where[rid] = _meta_parts(case, gcols, memo)
         kind = case["irregularity"]["kind"]
         (fast if not histories and kind in FAST_KINDS else slow).append((rid, case))
-    out = run_peaks_batch(fast) if fast else []
-    out.extend(run_one(rid, case, histories) for rid, case in slow)
-    for row, _ in out:
-        row.update(meta[row["run_id"]])
-    return out
+    part = run_peaks_batch(fast, memo) if fast else Part()
+    part.rows.extend(run_one(rid, case, histories) for rid, case in slow)
+    for row, _ in part.rows:
+        flat, scalars = where[row["run_id"]]
+        row.update(flat)
+        row.update(scalars)
+    if part.columns:
+        ids = part.columns["run_id"]
+        flats = [where[rid][0] for rid in ids]
+        scalars = [where[rid][1] for rid in ids]
+        names = {}
+        for d in {id(f): f for f in flats}.values():
+            names.update(dict.fromkeys(d, 0))
+        for d in scalars[:1] + [d for d in scalars[1:] if d.keys() != scalars[0].keys()]:
+            names.update(dict.fromkeys(d, 1))
+        for k, from_scalars in names.items():
+            if k not in part.columns:
+                part.columns[k] = [d.get(k) for d in (scalars if from_scalars else flats)]
+    return part
+
+
+def _meta_parts(case, gcols, memo):
+    """``(flattened sections, other columns)`` of a run: the first shared by every run with
+    the same section objects."""
+    secs = tuple(v for v in case.values() if isinstance(v, dict))
+    key = tuple(map(id, secs))
+    flat = memo.store.get(("flat", key))
+    if flat is None:
+        flat = {}
+        for k, v in case.items():
+            if isinstance(v, dict):
+                flat.update(flatten(v, k))
+        memo.store[("flat", key)] = flat
+        memo.store[("flat-keep", key)] = secs  # the ids stay unique while the batch runs
+    scalars = {k: (json.dumps(v, sort_keys=True) if isinstance(v, list) else v)
+               for k, v in case.items() if not isinstance(v, dict)}
+    scalars.update(gcols)
+    return flat, scalars
 
 
 #: columns stored as integers; every other number is stored as float64 so parts agree
@@ -286,11 +429,24 @@ def _isolated(items, histories):
         return run_batch(items, histories)
     except Exception as exc:
         if len(items) > 1:
-            return [r for item in items for r in _isolated([item], histories)]
+            return [r for item in items for r in as_rows(_isolated([item], histories))]
         rid, case, gcols = items[0]
         row, _ = _failed(rid, exc)
         row.update(_meta_row(rid, case, gcols))
         return [(row, None)]
+
+
+def as_rows(result) -> list:
+    """A worker's result as ``(row, histories)`` pairs (a :class:`Part`'s columns unrolled)."""
+    if isinstance(result, list):
+        return result
+    rows = list(result.rows)
+    cols = result.columns
+    if cols:
+        names = list(cols)
+        values = [cols[k].tolist() if isinstance(cols[k], np.ndarray) else cols[k] for k in names]
+        rows += [(dict(zip(names, vals)), None) for vals in zip(*values)]
+    return rows
 
 
 def _table(rows, columns):
@@ -324,6 +480,84 @@ def _table(rows, columns):
                  error=f"cannot store the result: {', '.join(bad)} does not fit a Parquet column")
         good.append(r)
     return pa.Table.from_pylist(good)
+
+
+#: the result columns of every row, in the order the one-by-one rows hold them
+RESULT_COLUMNS = ("run_id", *ALL_METRICS, "contact_loss", "status", "error", "warnings", "n_steps", "elapsed_s")
+_NUMBER_TYPES = {int, float}
+
+
+def _column(name, values):
+    """One summary column as Arrow, typed as :func:`_typed` types rows (integers in
+    :data:`INT_COLUMNS`, every other number float64); None where a value cannot be typed so."""
+    import pyarrow as pa
+
+    if isinstance(values, np.ndarray):
+        return pa.array(values)
+    types = set(map(type, values))
+    types.discard(type(None))
+    if not types:
+        return pa.nulls(len(values))
+    if types <= _NUMBER_TYPES:
+        if name in INT_COLUMNS:
+            return pa.array([None if v is None else int(v) for v in values], type=pa.int64())
+        return pa.array(values, type=pa.float64())
+    if types == {bool}:
+        return pa.array(values, type=pa.bool_())
+    if types == {str}:
+        return pa.array(values, type=pa.string())
+    return None
+
+
+def _columns_table(cols: dict, columns):
+    """The summary table of a :class:`Part`'s columns (every study column present, in the
+    order :func:`_table` gives), or None where some column needs the row-wise typing."""
+    import pyarrow as pa
+
+    m = len(cols["run_id"])
+    names = list(columns) + [c for c in RESULT_COLUMNS if c not in columns]
+    names += [c for c in cols if c not in set(names)]
+    arrays = []
+    for c in names:
+        v = cols.get(c)
+        try:
+            a = pa.nulls(m) if v is None else _column(c, v)
+        except (pa.ArrowException, OverflowError, TypeError, ValueError):
+            a = None
+        if a is None:
+            return None
+        arrays.append(a)
+    try:
+        return pa.Table.from_arrays(arrays, names=names)
+    except (pa.ArrowException, OverflowError, TypeError, ValueError):
+        return None
+
+
+def summary_table(result, columns):
+    """``(summary table, histories of its ok runs)`` of a worker's result (:class:`Part` or
+    ``(row, histories)`` pairs)."""
+    import pyarrow as pa
+
+    if isinstance(result, list):
+        result = Part(rows=result)
+    tables = []
+    if result.columns:
+        t = _columns_table(result.columns, columns)
+        if t is None:  # a value the fast typing does not cover: type it row by row
+            result = Part(rows=as_rows(result))
+        else:
+            tables.append(t)
+    hists = [h for row, h in result.rows if h is not None and row["status"] == "ok"]
+    if result.rows:
+        tables.append(_table([row for row, _ in result.rows], columns))
+    table = tables[0] if len(tables) == 1 else pa.concat_tables(tables, promote_options="default")
+    if hists:
+        import pyarrow.compute as pc
+
+        ok = table.filter(pc.equal(table.column("status"), "ok")).column("run_id").to_pylist()
+        ok = set(ok)
+        hists = [h for h in hists if h.column("run_id")[0].as_py() in ok]
+    return table, _histories_table(hists)
 
 
 def _histories_table(hists):
@@ -399,8 +633,8 @@ class _LokyEngine:
             if len(batch) > 1:
                 out = []
                 for item in batch:
-                    out.extend(self.result(self.submit(execute_batch, [item], histories, input_dir),
-                                           [item], histories, input_dir))
+                    out.extend(as_rows(self.result(self.submit(execute_batch, [item], histories, input_dir),
+                                           [item], histories, input_dir)))
                 return out
             rid, case, gcols = batch[0]
             row, _ = _failed(rid, RuntimeError(f"the worker process died running it ({type(exc).__name__})"))
@@ -657,28 +891,20 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
     error = None
 
     def store_batch(result):
-        rows, hists = [], []
-        for row, hist in result:
-            rows.append(row)
-            if hist is not None and row["status"] == "ok":
-                hists.append(hist)
-        table = _table(rows, columns)
-        ok_ids = {r for r, st in zip(table.column("run_id").to_pylist(), table.column("status").to_pylist())
-                  if st == "ok"}
-        hist = _histories_table([h for h in hists if h.column("run_id")[0].as_py() in ok_ids])
+        table, hist = summary_table(result, columns)
         try:
             store.commit(table, hist, meta)
         except OSError as exc:
             raise StoreError(f"cannot write results to {store.root}: {exc.strerror or exc}; "
                              "nothing of the batch was stored, run again to resume") from None
-        for row in table.to_pylist():
-            if row["status"] == "ok":
-                outcome.ok += 1
-            else:
-                outcome.failed += 1
-                if len(outcome.errors) < 5:
-                    outcome.errors.append(f"{row['run_id']}: {row['error']}")
-        bar.update(len(rows))
+        status = table.column("status").to_pylist()
+        n_ok = status.count("ok")
+        outcome.ok += n_ok
+        outcome.failed += len(status) - n_ok
+        if n_ok < len(status) and len(outcome.errors) < 5:
+            ids, errors = table.column("run_id").to_pylist(), table.column("error").to_pylist()
+            outcome.errors += [f"{r}: {e}" for r, st, e in zip(ids, status, errors) if st != "ok"][:5 - len(outcome.errors)]
+        bar.update(table.num_rows)
 
     signals.__enter__()
     try:

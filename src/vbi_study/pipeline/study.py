@@ -531,6 +531,16 @@ def _canonical(x) -> str:
     return json.dumps(normalise(x), sort_keys=True, separators=(",", ":"))
 
 
+def _canonical_scalar(x) -> str:
+    """:func:`_canonical` of one grid value, without the JSON encoder for plain numbers (a
+    finite float is written by ``float.__repr__``, as the encoder writes it)."""
+    if type(x) is float or (type(x) is int and abs(x) < 2**53):
+        x = float(x)
+        if math.isfinite(x):
+            return repr(x)
+    return _canonical(x)
+
+
 # --- the study ----------------------------------------------------------------------------
 
 @dataclass
@@ -604,7 +614,7 @@ class Study:
             frag = dict(base_frag)
             for k, v in top.items():
                 case[k] = v
-                frag[k] = _canonical(v)
+                frag[k] = _canonical_scalar(v)
             if "bridge" in patches:
                 case["bridge"], frag["bridge"] = section("bridge", patches["bridge"], None)
             span = case["bridge"]["span"]

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from .. import design, trains
-from .runner import column_name
+from .columns import column_name
 from .study import run_id
 
 DEFAULT_REFINE = {"metric": "bridge_mid_acc_max", "peaks": 2, "width": 1.0, "step": 0.1}
@@ -29,7 +29,7 @@ def _natural(text: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
-def _groups(df, cols):
+def grouped(df, cols):
     """(key values, rows) per sweep curve, in natural order of the keys (A2 before A10)."""
     if not cols:
         yield (), df
@@ -64,7 +64,7 @@ def refinement_cases(study, summary: pd.DataFrame):
     present = set(ok["run_id"])
     extra = {}
     v_lo, v_hi = float(ok["speed"].min()), float(ok["speed"].max())
-    for _, g in _groups(ok, cols):
+    for _, g in grouped(ok, cols):
         g = g.sort_values("speed")
         for v in local_peaks(g["speed"].to_numpy(), g[spec["metric"]].to_numpy(), int(spec["peaks"])):
             rid0 = g.loc[(g["speed"] - v).abs().idxmin(), "run_id"]
@@ -158,11 +158,11 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
     def text(key):  # comparable keys (NaN != NaN)
         return tuple(map(str, key))
 
-    failed = {text(key): (key, len(g)) for key, g in _groups(bad, cols)} if len(bad) else {}
-    ok_keys = {text(key) for key, _ in _groups(ok, cols)}
+    failed = {text(key): (key, len(g)) for key, g in grouped(bad, cols)} if len(bad) else {}
+    ok_keys = {text(key) for key, _ in grouped(ok, cols)}
     rows = [{**dict(zip(cols, key)), "failed_runs": n, "result": "incomplete"}  # no run of it succeeded
             for t, (key, n) in failed.items() if t not in ok_keys]
-    for key, raw in _groups(ok, cols):
+    for key, raw in grouped(ok, cols):
         g = across_seeds(raw, stat, CHECK_METRICS) if seeds else raw
         rec = dict(zip(cols, key))
         first = raw.iloc[0]
@@ -180,7 +180,7 @@ def design_check(df: pd.DataFrame, manifest: dict, base_case: dict,
         rec.update({"deck_acc_limit": chk["limit"], "deck_acc_margin": chk["margin"],
                     "deck_acc_pass": "pass" if chk["pass"] else "FAIL"})
         car = g["car_acc_max_all"] if "car_acc_max_all" in g else pd.Series(dtype=float)
-        vehicle = _vehicle_from_row(first, base_case)
+        vehicle = vehicle_from_row(first, base_case)
         if car.notna().any():
             b = float(car.max())
             rec["car_acc_max"] = b
@@ -217,7 +217,7 @@ def check_failed(table: pd.DataFrame) -> bool:
     return bool(len(table)) and "result" in table and bool((table["result"] != "pass").any())
 
 
-def _vehicle_from_row(row, base_case):
+def vehicle_from_row(row, base_case):
     veh = dict(base_case.get("vehicle", {}))
     for k in row.index:
         if k.startswith("vehicle_"):
