@@ -124,7 +124,7 @@ VEHICLES = {"one paper car": "{preset: lou-zeng-2007}",
 
 def random_vs_dip(vehicle: str, count: int, repeats: int):
     """Per-run times [s] (dip, random) through the pipeline's worker path ``run_batch``."""
-    from .runner import run_batch
+    from .worker import run_batch
 
     dip, rand = _study_items(vehicle, DIP_TRACK, count), _study_items(vehicle, RANDOM_TRACK, count)
     run_batch(dip[:1], False)  # compile / load the cache
@@ -286,7 +286,7 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
              "(checked equal to 1e-9 before timing) in this process, without worker processes. "
              f"Every timing is repeated {reps} times (`{'QUICK_REPEATS' if quick else 'REPEATS'}` in "
              "`vbi_study/pipeline/bench.py`) and given as median (min-max); ratios and targets use the medians.", ""]
-    lines += [f"## Paper car, 20 m bridge, dt = 0.005 s, 3 m dip, every run at its own speed (24-32 m/s)", "",
+    lines += ["## Paper car, 20 m bridge, dt = 0.005 s, 3 m dip, every run at its own speed (24-32 m/s)", "",
               f"The workload users run. Baseline: {n_base} runs, fast path: {n_fast} runs per repeat.", "",
               "| workload | baseline per run [ms] | fast per run [us] | ratio (median) | target | met |",
               "|---|---:|---:|---:|---:|---|"]
@@ -305,7 +305,7 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
                      f"{np.median(tb) / np.median(tf):.0f}x |")
     count = 5 if quick else 41
     lines += ["", "## Random track against a cosine dip (pipeline worker path)", "",
-              f"`vbi_study.pipeline.runner.run_batch` on cases built by the study loader: paper bridge, n = 5, "
+              f"`vbi_study.pipeline.worker.run_batch` on cases built by the study loader: paper bridge, n = 5, "
               f"dt = 0.002 s, {count} runs at speeds 10-40 m/s (each at its own speed), FRA class 4 random track "
               "(band 1.524-100 m, 2000 components) against a 1 mm, 3 m cosine dip.", "",
               "| vehicle | dip per run [ms] | random per run [ms] | ratio random / dip (median) | target | met |",

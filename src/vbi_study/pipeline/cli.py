@@ -118,7 +118,8 @@ def run(study, out, jobs, backend, scheduler, dask_timeout, force, wait_lock, re
     One run writes a store at a time (a second refuses, naming the first one's PID); Ctrl-C or
     SIGTERM stops within a second or two with every finished run stored (exit 130); a damaged
     store is refused until --repair."""
-    from .runner import RunError, prestart, run_study
+    from .engines import RunError, prestart
+    from .runner import run_study
     from .store import StoreError
 
     if backend == "loky":

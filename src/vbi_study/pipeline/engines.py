@@ -1,0 +1,235 @@
+"""Stage "execute", the process side: where batches run (loky worker processes or a Dask
+cluster), and what happens when a worker dies or a cluster goes away."""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+
+from .worker import as_rows, execute_batch, failed_row, meta_row
+
+
+class RunError(Exception):
+    """A study that cannot go on (store unwritable, Dask cluster gone): one line, exit 1."""
+
+
+#: seconds to connect to a Dask scheduler (also the TCP handshake with a wrong-protocol server)
+DASK_CONNECT_TIMEOUT_S = 10.0
+
+
+#: seconds to wait for a first Dask worker, or for any worker after all were lost
+DASK_WORKER_TIMEOUT_S = 20.0
+
+
+def _die_with_parent():
+    """Worker initialiser: on Linux the kernel kills this worker when the study process dies,
+    even by SIGKILL, so no orphan keeps computing (elsewhere a no-op)."""
+    try:
+        import ctypes
+        import signal as _signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, _signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _warm():
+    import pyarrow  # noqa: F401
+    import vbi_study.batch  # noqa: F401  (the compiled kernels load from numba's cache)
+    import vbi_study.simulation  # noqa: F401
+
+    return os.getpid()
+
+
+def prestart():
+    """Start the worker process (and its imports) while the study is still being read; the
+    study then runs on it without waiting (about a second saved on small studies)."""
+    from joblib.externals.loky import get_reusable_executor
+    from joblib.externals.loky import reusable_executor
+
+    if getattr(reusable_executor, "_executor", None) is not None:
+        return  # workers already up (a library caller running several studies)
+    get_reusable_executor(max_workers=1, timeout=60, initializer=_die_with_parent).submit(_warm)
+
+
+class LokyEngine:
+    """Batches in worker processes (one worker for ``jobs = 1`` too), so a signal can stop a
+    study whatever the kernel is doing: the workers are killed, not asked."""
+
+    def __init__(self, n_jobs):
+        from joblib.externals.loky import get_reusable_executor
+
+        self.n_jobs = n_jobs
+        with warnings.catch_warnings():  # resizing the pre-started worker waits for its imports
+            warnings.simplefilter("ignore", UserWarning)
+            self.executor = get_reusable_executor(max_workers=n_jobs, timeout=60,
+                                                  initializer=_die_with_parent)
+
+    def submit(self, fn, *args):
+        return self.executor.submit(fn, *args)
+
+    def wait(self, futures):
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        done, _ = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+        return done
+
+    def result(self, fut, batch, histories, input_dir):
+        try:
+            return fut.result()
+        except Exception as exc:  # the worker died (killed, out of memory): retry each run alone
+            from concurrent.futures.process import BrokenProcessPool
+
+            if not isinstance(exc, BrokenProcessPool) and "Terminated" not in type(exc).__name__:
+                raise
+            self.__init__(self.n_jobs)
+            if len(batch) > 1:
+                out = []
+                for item in batch:
+                    out.extend(as_rows(self.result(self.submit(execute_batch, [item], histories, input_dir),
+                                           [item], histories, input_dir)))
+                return out
+            rid, case, gcols = batch[0]
+            row, _ = failed_row(rid, RuntimeError(f"the worker process died running it ({type(exc).__name__})"))
+            row.update(meta_row(rid, case, gcols))
+            return [(row, None)]
+
+    def abort(self):
+        self.executor.shutdown(wait=False, kill_workers=True)
+
+    def close(self):
+        pass
+
+
+def _probe_dask(address: str, timeout: float):
+    """A Dask scheduler greets every TCP connection at once with its handshake (a msgpack map
+    holding ``compression`` and ``python``).  Check that greeting with a plain socket before the
+    client connects, so an address where something else listens (an HTTP server, say) is one
+    line after ``timeout`` s instead of a client that waits forever."""
+    import socket
+
+    if not (address.startswith("tcp://") or "://" not in address):
+        return
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, _, port = hostport.rpartition(":")
+    try:
+        port = int(port)
+    except ValueError:
+        raise RunError(f"--scheduler {address!r}: expected tcp://HOST:PORT") from None
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host.strip("[]"), port), timeout=timeout) as sock:
+            data = b""
+            while b"compression" not in data and len(data) < 4096:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                sock.settimeout(left)
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                data += chunk
+    except socket.timeout:
+        data = b""
+    except OSError as exc:
+        raise RunError(f"cannot reach the Dask scheduler {address!r}: {exc.strerror or exc}") from None
+    if b"compression" not in data:
+        raise RunError(f"{address!r} did not answer as a Dask scheduler within {timeout:g} s "
+                       "(wrong address or protocol?)")
+
+
+class DaskEngine:
+    """Batches on the workers of a Dask cluster (never in the client)."""
+
+    def __init__(self, scheduler, n_jobs, timeout):
+        try:
+            import distributed
+        except ImportError:
+            raise RunError("--backend dask needs the optional extra: pip install 'vbi-study[dask]'") from None
+        self.timeout = timeout
+        self.cluster = None
+        try:
+            if scheduler:
+                self.where = scheduler
+                _probe_dask(scheduler, min(DASK_CONNECT_TIMEOUT_S, timeout))
+                self.client = distributed.Client(scheduler, timeout=min(DASK_CONNECT_TIMEOUT_S, timeout))
+            else:
+                self.cluster = distributed.LocalCluster(n_workers=n_jobs, threads_per_worker=1,
+                                                        processes=True, dashboard_address=None)
+                self.where = self.cluster.scheduler_address
+                self.client = distributed.Client(self.cluster)
+        except RunError:
+            raise
+        except Exception as exc:
+            raise RunError(f"cannot reach the Dask scheduler {scheduler!r} within "
+                           f"{min(DASK_CONNECT_TIMEOUT_S, timeout):g} s ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+        try:
+            self.client.wait_for_workers(1, timeout=timeout)
+        except Exception:
+            self.close()
+            raise RunError(f"no Dask worker joined the scheduler {self.where} within {timeout:g} s") from None
+        self.no_workers_since = None
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def wait(self, futures):
+        import distributed
+
+        try:
+            done, _ = distributed.wait(list(futures), timeout=0.5, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        if not done:
+            self._check_workers()
+        return done
+
+    def _check_workers(self):
+        n = len(self.client.scheduler_info().get("workers", {}))
+        if n:
+            self.no_workers_since = None
+        elif self.no_workers_since is None:
+            self.no_workers_since = time.monotonic()
+        elif time.monotonic() - self.no_workers_since > self.timeout:
+            raise RunError(f"all Dask workers of {self.where} were lost; none came back within "
+                           f"{self.timeout:g} s")
+
+    def result(self, fut, batch, histories, input_dir):
+        try:
+            while True:  # a finished result held by a worker that is lost is computed again
+                try:
+                    return fut.result(timeout=0.5)
+                except TimeoutError:
+                    self._check_workers()
+        except RunError:
+            raise
+        except Exception as exc:  # e.g. KilledWorker: the batch's runs are failed, the rest go on
+            out = []
+            for rid, case, gcols in batch:
+                row, _ = failed_row(rid, exc)
+                row.update(meta_row(rid, case, gcols))
+                out.append((row, None))
+            return out
+
+    def abort(self):
+        import logging
+
+        # the study stops here with one line; Dask's own complaints about the abandoned
+        # transfers (asyncio "Task exception was never retrieved", gathers rescheduled) are noise
+        for name in ("distributed", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+        self.close()
+
+    def close(self):
+        for thing in (getattr(self, "client", None), self.cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:
+                    pass
+        self.client = None
+        self.cluster = None

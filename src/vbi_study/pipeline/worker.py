@@ -1,0 +1,369 @@
+"""Stage "execute", the worker side: one batch of runs -> their results.
+
+A batch is a list of ``(run_id, case, grid columns)``.  Runs without histories on a surface the
+batch kernel takes (:func:`vbi_study.batch.supports`) go through one compiled call per vehicle
+and integrator (:func:`run_peaks_batch`), the rest one by one through :func:`vbi_study.simulate`
+(:func:`run_one`).  Nothing here raises for a run: a failing run is a failed row.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+
+import numpy as np
+
+from ..response import ALL_METRICS, run_flags
+
+
+def flatten(case: dict, prefix: str = "") -> dict:
+    """Scalar leaves of a case as ``a_b_c`` columns; lists become JSON text."""
+    out = {}
+    for k, v in case.items():
+        name = f"{prefix}_{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(flatten(v, name))
+        elif isinstance(v, list):
+            out[name] = json.dumps(v, sort_keys=True)
+        else:
+            out[name] = v
+    return out
+
+
+def _simulate_case(case: dict):
+    from .build import build_models
+    from ..simulation import simulate
+
+    return simulate(**build_models(case))
+
+
+def run_one(run_id: str, case: dict, histories: bool):
+    """Run one case; never raises.  Returns (metrics row, histories table or None)."""
+    row = {"run_id": run_id}
+    t0 = time.perf_counter()
+    hist = None
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            resp = _simulate_case(case)
+            peaks = resp.peaks()
+        row.update(peaks)
+        row.update(run_flags(peaks))
+        row["status"] = "ok"
+        row["error"] = ""
+        if non_finite([peaks[m] for m in ALL_METRICS])[0]:
+            row.update({m: math.nan for m in ALL_METRICS}, status="failed", error=NON_FINITE)
+        row["warnings"] = "; ".join(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+        row["n_steps"] = len(resp.t) - 1
+        if histories:
+            import pyarrow as pa
+
+            h = resp.histories()
+            cols = {"run_id": pa.array([run_id] * len(resp.t))}
+            cols.update({k: pa.array(np.asarray(v, dtype=float)) for k, v in h.items()})
+            hist = pa.table(cols)
+    except Exception as exc:  # recorded, the study goes on
+        row.update({m: math.nan for m in ALL_METRICS})
+        row.update(contact_loss=False)
+        row["status"] = "failed"
+        row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        row["warnings"] = ""
+        row["n_steps"] = 0
+    row["elapsed_s"] = time.perf_counter() - t0
+    return row, hist
+
+
+def failed_row(run_id, exc):
+    row = {"run_id": run_id, **{m: math.nan for m in ALL_METRICS}, "contact_loss": False, "status": "failed",
+           "error": f"{type(exc).__name__}: {exc}".splitlines()[0], "warnings": "", "n_steps": 0,
+           "elapsed_s": 0.0}
+    return row, None
+
+
+class _Memo:
+    """Per-batch caches keyed by the identity of the case sections.  The expansion shares one
+    dict per distinct section value between runs, and a pickled batch keeps that sharing, so
+    each distinct section is flattened, hashed or built once per batch, not once per run."""
+
+    def __init__(self):
+        self.store = {}
+
+    def get(self, what, obj, make):
+        key = (what, id(obj))
+        hit = self.store.get(key)
+        if hit is None:
+            hit = self.store[key] = (obj, make(obj))  # keeps obj alive: ids stay unique
+        return hit[1]
+
+
+def _batch_key(case, memo):
+    """Runs that share vehicle, gravity and integrator (all but dt) go through one kernel call."""
+    def solver_key(s):
+        s = dict(s)
+        s.pop("dt")
+        return json.dumps(s, sort_keys=True)
+
+    return (memo.get("vehicle-key", case["vehicle"], lambda v: json.dumps(v, sort_keys=True)),
+            float(case["gravity"]), memo.get("solver-key", case["solver"], solver_key))
+
+
+class Part:
+    """What a worker sends back for one batch: the runs of the batch kernel as columns (one
+    list per summary column), the others as ``(row, histories)`` pairs."""
+
+    def __init__(self, columns=None, rows=None):
+        self.columns = columns or {}
+        self.rows = rows or []
+
+    def __len__(self):
+        return len(self.columns.get("run_id", ())) + len(self.rows)
+
+
+def _failed_group(out, members, exc):
+    out.extend(failed_row(rid, exc) for rid, _ in members)
+
+
+def run_peaks_batch(items, memo=None):
+    """Peaks of many smooth, cosine-dip or random-track runs through
+    :func:`vbi_study.batch.crossing_peaks`: a :class:`Part` whose columns hold the metrics,
+    flags, status and step count of every run that ran, and whose rows hold the failures."""
+    from ..batch import crossing_peaks
+    from .build import build_bridge, build_irregularity, build_models
+
+    memo = memo or _Memo()
+    failed: list = []
+    groups: dict = {}
+    for rid, case in items:
+        groups.setdefault(_batch_key(case, memo), []).append((rid, case))
+    cols: dict[str, list] = {"run_id": [], "warnings": [], "n_steps": [], "elapsed_s": []}
+    metrics = []
+
+    def built(what, spec, make):
+        try:
+            return memo.get(what, spec, make), None
+        except Exception as exc:  # every run sharing the section fails the same way
+            return None, exc
+
+    for members in groups.values():
+        t0 = time.perf_counter()
+        try:
+            first = build_models(members[0][1])
+        except Exception as exc:  # the whole group shares the failing vehicle or solver
+            _failed_group(failed, members, exc)
+            continue
+        vehicle, solver, gravity = first["vehicle"], first["solver"], first["gravity"]
+        runs, ok = [], []
+        for rid, case in members:
+            bridge, exc = built("bridge", case["bridge"], build_bridge)
+            irr, exc2 = built("irregularity", case["irregularity"], build_irregularity)
+            speed, acc, dt = case["speed"], case["acceleration"], case["solver"]["dt"]
+            exc = exc or exc2
+            if exc is None and not (speed > 0 and math.isfinite(speed)):
+                exc = ValueError(f"speed must be positive, got {speed!r}")
+            if exc is None and not (dt > 0 and math.isfinite(dt)):
+                exc = ValueError(f"solver.dt must be positive, got {dt!r}")
+            if exc is not None:
+                failed.append(failed_row(rid, exc))
+                continue
+            runs.append((bridge, float(speed), float(acc), irr, float(dt), case.get("approach")))
+            ok.append(rid)
+        if not runs:
+            continue
+        steps: list = []
+        try:
+            peaks = crossing_peaks(vehicle, runs, solver, gravity, extended=True, steps=steps)
+        except Exception as exc:  # e.g. one run that cannot be planned: each run alone
+            if len(runs) == 1:
+                failed.append(failed_row(ok[0], exc))
+                continue
+            peaks, steps = [], []
+            for rid, run in zip(ok, runs):
+                try:
+                    st: list = []
+                    peaks.append(crossing_peaks(vehicle, [run], solver, gravity, extended=True, steps=st)[0])
+                    steps.append(st[0])
+                except Exception as exc1:
+                    failed.append(failed_row(rid, exc1))
+                    peaks.append(None)
+                    steps.append(None)
+            keep = [i for i, p in enumerate(peaks) if p is not None]
+            ok, runs, steps = [ok[i] for i in keep], [runs[i] for i in keep], [steps[i] for i in keep]
+            peaks = np.array([peaks[i] for i in keep]).reshape(len(keep), len(ALL_METRICS))
+        warn = _run_warnings(runs, solver, peaks, memo)
+        each = (time.perf_counter() - t0) / max(len(runs), 1)
+        cols["run_id"] += ok
+        cols["warnings"] += warn
+        cols["n_steps"] += steps
+        cols["elapsed_s"] += [each] * len(ok)
+        metrics.append(peaks)
+    if cols["run_id"]:
+        values = np.concatenate(metrics)
+        bad = non_finite(values)
+        for i, m in enumerate(ALL_METRICS):
+            cols[m] = values[:, i]
+        cmin = cols["contact_force_min"]
+        cols["contact_loss"] = np.isfinite(cmin) & (cmin < 0.0)
+        status = np.where(bad, "failed", "ok").tolist()
+        cols["status"] = status
+        cols["error"] = ["" if not b else NON_FINITE for b in bad]
+        if bad.any():
+            for i, m in enumerate(ALL_METRICS):
+                cols[m] = np.where(bad, np.nan, cols[m])
+    return Part(cols if cols["run_id"] else None, failed)
+
+
+#: metrics every run must produce as finite numbers (the kernel's peaks of the bridge)
+_FINITE_REQUIRED = [ALL_METRICS.index(m) for m in ("bridge_mid_disp_max", "bridge_mid_acc_max",
+                                                    "bridge_mid_moment_max", "deck_acc_max", "deck_disp_max")]
+
+
+def non_finite(values) -> np.ndarray:
+    """Rows of ``values`` (columns :data:`ALL_METRICS`) that cannot be physics: a bridge peak
+    that is not a finite number, or any infinite metric (NaN is "not in its window", e.g. the car
+    metrics of moving forces)."""
+    values = np.atleast_2d(values)
+    return ~np.all(np.isfinite(values[:, _FINITE_REQUIRED]), axis=1) | np.any(np.isinf(values), axis=1)
+
+
+NON_FINITE = ("non-finite result: the response overflowed or is not a number (the inputs are "
+              "outside the range where the model holds)")
+
+
+def _run_warnings(runs, solver, peaks, memo):
+    """The warnings of each run, as the one-by-one path records them: resolution of the highest
+    mode (once per bridge and dt) and of the shortest wavelength, and contact loss."""
+    from ..simulation import (ModelValidityWarning, ResolutionWarning, mode_resolution,
+                              wavelength_resolution, warn_contact_loss)
+
+    res, model = ResolutionWarning.__name__, ModelValidityWarning.__name__
+    out = []
+    cmin = peaks[:, ALL_METRICS.index("contact_force_min")]
+    for (bridge, speed, acc, irr, dt, _), c in zip(runs, cmin):
+        key = ("mode-resolution", bridge, solver.modes, dt)
+        w = memo.store.get(key)
+        if w is None:
+            m = mode_resolution(bridge, solver if dt == solver.dt else _with_dt(solver, dt))
+            w = memo.store[key] = [f"{res}: {m}"] if m else []
+        m = wavelength_resolution(irr, speed, dt)
+        if m:
+            w = w + [f"{res}: {m}"]
+        if c < 0.0:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", ModelValidityWarning)
+                warn_contact_loss(float(c))
+            w = w + [f"{model}: {x.message}" for x in caught]
+        out.append("; ".join(dict.fromkeys(w)) if len(w) > 1 else (w[0] if w else ""))
+    return out
+
+
+def _with_dt(solver, dt):
+    return type(solver)(**{**solver.__dict__, "dt": dt})
+
+
+def takes_batch_kernel(case, histories: bool, memo) -> bool:
+    """Whether a run goes through the batch kernel: peaks only, on a surface
+    :func:`vbi_study.batch.supports` (the one place that decides).  A surface that cannot be
+    built runs one by one, where its failure is recorded."""
+    from ..batch import supports
+    from .build import build_irregularity
+
+    if histories:
+        return False
+    try:
+        return supports(memo.get("irregularity", case["irregularity"], build_irregularity))
+    except Exception:
+        return False
+
+
+def run_batch(items, histories: bool):
+    """Worker entry point: a list of (run_id, case, grid columns) -> :class:`Part`.
+
+    Runs without histories on a smooth, cosine-dip or random surface take the batch kernel; the
+    rest (histories, sampled profiles) run one by one through ``simulate``.  Each row carries
+    the flattened case and the grid columns; each distinct combination of case sections is
+    flattened once per batch."""
+    memo = _Memo()
+    fast, slow = [], []
+    where = {}  # run id -> (flattened sections, scalar columns)
+    for rid, case, gcols in items:
+        where[rid] = _meta_parts(case, gcols, memo)
+        (fast if takes_batch_kernel(case, histories, memo) else slow).append((rid, case))
+    part = run_peaks_batch(fast, memo) if fast else Part()
+    part.rows.extend(run_one(rid, case, histories) for rid, case in slow)
+    for row, _ in part.rows:
+        flat, scalars = where[row["run_id"]]
+        row.update(flat)
+        row.update(scalars)
+    if part.columns:
+        ids = part.columns["run_id"]
+        flats = [where[rid][0] for rid in ids]
+        scalars = [where[rid][1] for rid in ids]
+        names = {}
+        for d in {id(f): f for f in flats}.values():
+            names.update(dict.fromkeys(d, 0))
+        for d in scalars[:1] + [d for d in scalars[1:] if d.keys() != scalars[0].keys()]:
+            names.update(dict.fromkeys(d, 1))
+        for k, from_scalars in names.items():
+            if k not in part.columns:
+                part.columns[k] = [d.get(k) for d in (scalars if from_scalars else flats)]
+    return part
+
+
+def _meta_parts(case, gcols, memo):
+    """``(flattened sections, other columns)`` of a run: the first shared by every run with
+    the same section objects."""
+    secs = tuple(v for v in case.values() if isinstance(v, dict))
+    key = tuple(map(id, secs))
+    flat = memo.store.get(("flat", key))
+    if flat is None:
+        flat = {}
+        for k, v in case.items():
+            if isinstance(v, dict):
+                flat.update(flatten(v, k))
+        memo.store[("flat", key)] = flat
+        memo.store[("flat-keep", key)] = secs  # the ids stay unique while the batch runs
+    scalars = {k: (json.dumps(v, sort_keys=True) if isinstance(v, list) else v)
+               for k, v in case.items() if not isinstance(v, dict)}
+    scalars.update(gcols)
+    return flat, scalars
+
+
+def meta_row(rid, case, gcols):
+    return {**flatten(case), **gcols}
+
+
+def execute_batch(items, histories: bool, input_dir=None):
+    """Worker entry point around :func:`run_batch` that never raises: input paths resolve from
+    the study's folder; a batch that raises anything (MemoryError included) is split and each
+    run retried alone, and a run that still raises is recorded failed with its message."""
+    from .build import inputs_from
+
+    with inputs_from(input_dir):
+        return _isolated(items, histories)
+
+
+def _isolated(items, histories):
+    try:
+        return run_batch(items, histories)
+    except Exception as exc:
+        if len(items) > 1:
+            return [r for item in items for r in as_rows(_isolated([item], histories))]
+        rid, case, gcols = items[0]
+        row, _ = failed_row(rid, exc)
+        row.update(meta_row(rid, case, gcols))
+        return [(row, None)]
+
+
+def as_rows(result) -> list:
+    """A worker's result as ``(row, histories)`` pairs (a :class:`Part`'s columns unrolled)."""
+    if isinstance(result, list):
+        return result
+    rows = list(result.rows)
+    cols = result.columns
+    if cols:
+        names = list(cols)
+        values = [cols[k].tolist() if isinstance(cols[k], np.ndarray) else cols[k] for k in names]
+        rows += [(dict(zip(names, vals)), None) for vals in zip(*values)]
+    return rows
