@@ -127,17 +127,10 @@ def run_study(study, out="results", jobs: int = -1, backend: str = "loky",
         store.unlock()
 
 
-def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, batch_size, cases,
-                dask_timeout, repaired=()):
-    from .store import StoreError, provenance
-
-    cases_fn = cases or study.cases
-    t_start = time.perf_counter()
-    done = set() if force and cases is None else store.finished_ids(need_histories=study.histories)
-
-    grid_cols = [column_name(k) for k in study.grid_keys()]
-    # one pass over the run ids: duplicates and stored runs drop out; the column set is the
-    # union over the (shared, memoised) case sections, so every part has the same schema
+def _pending(cases_fn, done, grid_cols):
+    """One pass over the runs: ``(run ids, summary columns, number pending)``.  Duplicates and
+    stored runs drop out; the column set is the union over the (shared) case sections, so every
+    part of the store has the same schema."""
     seen, flat_seen, columns = set(), set(), set(grid_cols)
     n_pending = 0
     for rid, gv, case in cases_fn():
@@ -152,7 +145,76 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
             else:
                 columns.add(k)
         n_pending += rid not in done
-    columns = sorted(columns)
+    return seen, sorted(columns), n_pending
+
+
+def _pool(jobs, n_pending, batch_size, backend):
+    """``(workers, batch size)``: all cores by default, about four batches per worker (at most
+    2000 runs each), one worker for a small study (it starts faster and stores in grid order)."""
+    ncpu = os.cpu_count() or 1
+    n_jobs = ncpu if jobs in (None, -1, 0) else max(1, int(jobs))
+    if batch_size is None:
+        batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
+    n_jobs = max(1, min(n_jobs, math.ceil(n_pending / batch_size) if n_pending else 1))
+    if backend == "loky" and n_pending <= 16:
+        n_jobs = 1
+    return n_jobs, batch_size
+
+
+def _batches(cases_fn, done, batch_size):
+    """Stream batches of pending runs (memory stays flat however large the grid)."""
+    emitted, batch = set(), []
+    for rid, gv, case in cases_fn():
+        if rid in done or rid in emitted:
+            continue
+        emitted.add(rid)
+        batch.append((rid, case, {column_name(k): v for k, v in gv.items()}))
+        if len(batch) == batch_size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def _drive(engine, source, n_jobs, histories, input_dir, signals, store_batch):
+    """Keep two batches per worker in flight; store each finished batch whole, signals held,
+    so that an interrupt or a kill loses only the runs in flight."""
+    pending = {}
+    exhausted = False
+    while True:
+        while not exhausted and len(pending) < 2 * n_jobs:
+            b = next(source, None)
+            if b is None:
+                exhausted = True
+                break
+            pending[engine.submit(execute_batch, b, histories, input_dir)] = b
+        if not pending:
+            break
+        for fut in engine.wait(pending):
+            b = pending.pop(fut)
+            result = engine.result(fut, b, histories, input_dir)
+            signals.write(lambda: store_batch(result))
+
+
+def _count(outcome, table):
+    status = table.column("status").to_pylist()
+    n_ok = status.count("ok")
+    outcome.ok += n_ok
+    outcome.failed += len(status) - n_ok
+    if n_ok < len(status) and len(outcome.errors) < 5:
+        ids, errors = table.column("run_id").to_pylist(), table.column("error").to_pylist()
+        outcome.errors += [f"{r}: {e}" for r, st, e in zip(ids, status, errors) if st != "ok"][:5 - len(outcome.errors)]
+
+
+def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, batch_size, cases,
+                dask_timeout, repaired=()):
+    from .store import StoreError, provenance
+
+    cases_fn = cases or study.cases
+    t_start = time.perf_counter()
+    done = set() if force and cases is None else store.finished_ids(need_histories=study.histories)
+    grid_cols = [column_name(k) for k in study.grid_keys()]
+    seen, columns, n_pending = _pending(cases_fn, done, grid_cols)
     outcome = Outcome(total=len(seen), skipped=len(seen) - n_pending)
 
     meta = provenance(study)
@@ -166,29 +228,7 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
         store.write_manifest(manifest)
     except OSError as exc:
         raise StoreError(f"cannot write {store.manifest_path}: {exc.strerror or exc}") from None
-
-    ncpu = os.cpu_count() or 1
-    n_jobs = ncpu if jobs in (None, -1, 0) else max(1, int(jobs))
-    if batch_size is None:
-        batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
-    n_jobs = max(1, min(n_jobs, math.ceil(n_pending / batch_size) if n_pending else 1))
-    if backend == "loky" and n_pending <= 16:
-        n_jobs = 1  # one worker starts faster than a pool, and stores a small study in grid order
-    input_dir = str(study.base_dir)
-
-    def batches():
-        """Stream batches of pending runs (memory stays flat however large the grid)."""
-        emitted, batch = set(), []
-        for rid, gv, case in cases_fn():
-            if rid in done or rid in emitted:
-                continue
-            emitted.add(rid)
-            batch.append((rid, case, {column_name(k): v for k, v in gv.items()}))
-            if len(batch) == batch_size:
-                yield batch
-                batch = []
-        if batch:
-            yield batch
+    n_jobs, batch_size = _pool(jobs, n_pending, batch_size, backend)
 
     signals = _Interrupts()
     bar = _progress(n_pending, progress)
@@ -202,13 +242,7 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
         except OSError as exc:
             raise StoreError(f"cannot write results to {store.root}: {exc.strerror or exc}; "
                              "nothing of the batch was stored, run again to resume") from None
-        status = table.column("status").to_pylist()
-        n_ok = status.count("ok")
-        outcome.ok += n_ok
-        outcome.failed += len(status) - n_ok
-        if n_ok < len(status) and len(outcome.errors) < 5:
-            ids, errors = table.column("run_id").to_pylist(), table.column("error").to_pylist()
-            outcome.errors += [f"{r}: {e}" for r, st, e in zip(ids, status, errors) if st != "ok"][:5 - len(outcome.errors)]
+        _count(outcome, table)
         bar.update(table.num_rows)
 
     signals.__enter__()
@@ -216,24 +250,8 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
         if n_pending:
             engine = (DaskEngine(scheduler, n_jobs, dask_timeout) if backend == "dask"
                       else LokyEngine(n_jobs))
-            pending = {}
-            source = batches()
-            exhausted = False
-            while True:
-                while not exhausted and len(pending) < 2 * n_jobs:
-                    b = next(source, None)
-                    if b is None:
-                        exhausted = True
-                        break
-                    pending[engine.submit(execute_batch, b, study.histories, input_dir)] = b
-                if not pending:
-                    break
-                for fut in engine.wait(pending):
-                    b = pending.pop(fut)
-                    result = engine.result(fut, b, study.histories, input_dir)
-                    # every finished batch goes to disk whole, signals held: an interrupt or a
-                    # kill loses only the runs in flight
-                    signals.write(lambda: store_batch(result))
+            _drive(engine, _batches(cases_fn, done, batch_size), n_jobs, study.histories,
+                   str(study.base_dir), signals, store_batch)
     except KeyboardInterrupt:
         outcome.interrupted = True
     except (RunError, StoreError) as exc:
@@ -243,39 +261,49 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
         if engine is not None:
             (engine.abort if outcome.interrupted or error else engine.close)()
         bar.close()
-        if not outcome.interrupted and error is None:
-            try:
-                store.compact(meta)
-            except OSError:
-                pass  # superseded rows stay; readers take the latest, the next run compacts
-        outcome.wall_s = time.perf_counter() - t_start
-        try:
-            ok, failed = store.counts(current)
-        except Exception:
-            ok, failed = outcome.ok, outcome.failed
-        status = "interrupted" if outcome.interrupted else ("failed" if error else "complete")
-        manifest.update(status=status, ok=ok, failed=failed, missing=len(current) - ok - failed,
-                        computed_ok=outcome.ok, computed_failed=outcome.failed, skipped=outcome.skipped,
-                        wall_s=round(outcome.wall_s, 3), finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-        if error is not None:
-            manifest["error"] = str(error)
-        try:
-            store.write_manifest(manifest)
-        except OSError:
-            pass  # a full disk: the manifest still says running; readers see no writer -> interrupted
+        _finish(store, meta, manifest, outcome, current, error, t_start)
     if error is not None:
         raise error
     if study.refine and cases is None and not outcome.interrupted:
-        from .sweeps import refinement_cases
-
-        extra = refinement_cases(study, store.read_summary())
-        if extra:
-            more = _run_locked(study, store, out, jobs, backend, scheduler, False, progress, batch_size,
-                               lambda: iter(extra), dask_timeout)
-            outcome.ok += more.ok
-            outcome.failed += more.failed
-            outcome.total += more.total
-            outcome.errors += more.errors
-            outcome.interrupted = more.interrupted
-            outcome.wall_s = time.perf_counter() - t_start
+        _refine(study, store, out, jobs, backend, scheduler, progress, batch_size, dask_timeout, outcome, t_start)
     return outcome
+
+
+def _finish(store, meta, manifest, outcome, current, error, t_start):
+    """Compact the store (a complete run only) and write the manifest's final counts."""
+    if not outcome.interrupted and error is None:
+        try:
+            store.compact(meta)
+        except OSError:
+            pass  # superseded rows stay; readers take the latest, the next run compacts
+    outcome.wall_s = time.perf_counter() - t_start
+    try:
+        ok, failed = store.counts(current)
+    except Exception:
+        ok, failed = outcome.ok, outcome.failed
+    status = "interrupted" if outcome.interrupted else ("failed" if error else "complete")
+    manifest.update(status=status, ok=ok, failed=failed, missing=len(current) - ok - failed,
+                    computed_ok=outcome.ok, computed_failed=outcome.failed, skipped=outcome.skipped,
+                    wall_s=round(outcome.wall_s, 3), finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    if error is not None:
+        manifest["error"] = str(error)
+    try:
+        store.write_manifest(manifest)
+    except OSError:
+        pass  # a full disk: the manifest still says running; readers see no writer -> interrupted
+
+
+def _refine(study, store, out, jobs, backend, scheduler, progress, batch_size, dask_timeout, outcome, t_start):
+    """Add the refinement runs around the resonance peaks of the stored sweep, and run them."""
+    from .sweeps import refinement_cases
+
+    extra = refinement_cases(study, store.read_summary())
+    if extra:
+        more = _run_locked(study, store, out, jobs, backend, scheduler, False, progress, batch_size,
+                           lambda: iter(extra), dask_timeout)
+        outcome.ok += more.ok
+        outcome.failed += more.failed
+        outcome.total += more.total
+        outcome.errors += more.errors
+        outcome.interrupted = more.interrupted
+        outcome.wall_s = time.perf_counter() - t_start
