@@ -528,17 +528,13 @@ def resolve_case(raw: dict, err, base=None) -> dict:
 
 
 def _canonical(x) -> str:
-    return json.dumps(normalise(x), sort_keys=True, separators=(",", ":"))
-
-
-def _canonical_scalar(x) -> str:
-    """:func:`_canonical` of one grid value, without the JSON encoder for plain numbers (a
-    finite float is written by ``float.__repr__``, as the encoder writes it)."""
+    """The canonical text of a value in the run id: compact JSON of :func:`normalise` (a finite
+    number is written by ``float.__repr__`` directly, as the JSON encoder writes it)."""
     if type(x) is float or (type(x) is int and abs(x) < 2**53):
-        x = float(x)
-        if math.isfinite(x):
-            return repr(x)
-    return _canonical(x)
+        f = float(x)
+        if math.isfinite(f):
+            return repr(f)
+    return json.dumps(normalise(x), sort_keys=True, separators=(",", ":"))
 
 
 # --- the study ----------------------------------------------------------------------------
@@ -614,7 +610,7 @@ class Study:
             frag = dict(base_frag)
             for k, v in top.items():
                 case[k] = v
-                frag[k] = _canonical_scalar(v)
+                frag[k] = _canonical(v)
             if "bridge" in patches:
                 case["bridge"], frag["bridge"] = section("bridge", patches["bridge"], None)
             span = case["bridge"]["span"]
