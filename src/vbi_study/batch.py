@@ -11,6 +11,7 @@ numbers as ``simulate(...).peaks()``.
 
 from __future__ import annotations
 
+import time
 from functools import lru_cache
 
 import numpy as np
@@ -20,6 +21,15 @@ from .irregularity import Smooth, TabulatedProfile
 from .response import ALL_METRICS, KERNEL_PEAKS, METRICS, derived_metrics, static_metrics
 from .simulation import SolverSettings, method_code, prepared_vehicle, deck_sections, plan_run, surface_encoding
 from .vehicles import GRAVITY
+
+
+_KERNEL_SECONDS = [0.0]
+
+
+def kernel_seconds() -> float:
+    """Seconds this process has spent inside the compiled kernel through :func:`crossing_peaks`
+    (read it before and after a call to time the kernel alone)."""
+    return _KERNEL_SECONDS[0]
 
 
 @lru_cache(maxsize=4096)
@@ -174,6 +184,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     tab = np.ascontiguousarray(np.concatenate(tables)) if len(tables) > 1 else tables[0]
     out = np.empty((M, _kernel.N_PEAKS))
     method, p1, p2 = method_code(solver)
+    t0 = time.perf_counter()
     _kernel.batch_peaks(method, p1, p2, start, dtv[first], nsteps[first], k_entry[first], speed[first],
                         acc[first], L, kw, Mb, Cb, Kb,
                         arr["offs"], arr["P"], arr["Mw"], arr["Cs"], arr["Ks"], arr["pptr"],
@@ -182,6 +193,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
                         np.ascontiguousarray(car_out[first]), kind[order], par[order], tab,
                         tab_ptr[order], tab_len[order], init[first], U0[order], V0[order], A0[order],
                         t_cross[first], arr["a1"], EI, sec_phi, sec_x, out, extended)
+    _KERNEL_SECONDS[0] += time.perf_counter() - t0
     result = np.empty_like(out)
     result[order] = out
     if not extended:

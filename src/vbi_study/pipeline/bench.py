@@ -160,24 +160,13 @@ def _e2e_runs(study_path):
     return m["vehicle"], m["solver"], runs
 
 
-def kernel_seconds(vehicle, runs, solver):
-    """Seconds spent inside the compiled kernel (``_kernel.batch_peaks``) for ``runs``."""
-    from .. import _kernel
+def kernel_time(vehicle, runs, solver):
+    """Seconds spent inside the compiled kernel for ``runs`` (:func:`vbi_study.batch.kernel_seconds`)."""
+    from ..batch import kernel_seconds
 
-    spent = [0.0]
-    inner = _kernel.batch_peaks
-
-    def timed(*args):
-        t0 = time.perf_counter()
-        inner(*args)
-        spent[0] += time.perf_counter() - t0
-
-    _kernel.batch_peaks = timed
-    try:
-        crossing_peaks(vehicle, runs, solver, extended=True)
-    finally:
-        _kernel.batch_peaks = inner
-    return spent[0]
+    t0 = kernel_seconds()
+    crossing_peaks(vehicle, runs, solver, extended=True)
+    return kernel_seconds() - t0
 
 
 def end_to_end(modes, count, repeats, n_base, tmp):
@@ -197,7 +186,7 @@ def end_to_end(modes, count, repeats, n_base, tmp):
         start = run_cli(["run", str(one)] + args)[0]
         wall = run_cli(["run", str(big)] + args)[0]
         e2e.append((wall - start) / (count - 1))
-        kern.append(kernel_seconds(vehicle, runs, solver) / count)
+        kern.append(kernel_time(vehicle, runs, solver) / count)
     picks = [runs[i] for i in np.linspace(0, count - 1, n_base).astype(int)]
     for _ in range(repeats):
         t0 = time.perf_counter()
