@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import finite, non_negative, positive
+from ._validate import InputError, finite, non_negative, positive
 
 #: Bridge damping models (see :class:`Bridge`).
 DAMPING_MODELS = ("rayleigh", "modal")
@@ -62,7 +62,7 @@ class Bridge:
         non_negative("bridge.damping_ratio", self.damping_ratio)
         non_negative("bridge.damping_constant", self.damping_constant)
         if self.damping_model not in DAMPING_MODELS:
-            raise ValueError(f"bridge.damping_model must be one of {', '.join(DAMPING_MODELS)}, "
+            raise InputError("bridge.damping_model", f"must be one of {', '.join(DAMPING_MODELS)}, "
                              f"got {self.damping_model!r}")
 
     @property

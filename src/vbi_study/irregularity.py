@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import finite, positive
+from ._validate import InputError, finite, positive
 
 
 @dataclass(frozen=True)
@@ -97,11 +97,11 @@ class SampledProfile:
         x = np.asarray(self.x, dtype=float)
         r = np.asarray(self.r, dtype=float)
         if x.ndim != 1 or x.shape != r.shape or x.size < 4:
-            raise ValueError("irregularity.profile needs matching 1-D x and r with at least 4 samples")
+            raise InputError("irregularity.profile", "needs matching 1-D x and r with at least 4 samples")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
-            raise ValueError("irregularity.profile must be finite")
+            raise InputError("irregularity.profile", "must be finite")
         if np.any(np.diff(x) <= 0):
-            raise ValueError("irregularity.profile x must be strictly increasing")
+            raise InputError("irregularity.profile", "x must be strictly increasing")
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "r", r)
         object.__setattr__(self, "_spline", CubicSpline(x, r))

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _kernel
-from ._validate import finite, integer_at_least, non_negative, positive
+from ._validate import InputError, finite, integer_at_least, non_negative, positive
 from .bridge import Bridge
 from .irregularity import CosineDip, Smooth, TabulatedProfile
 from .response import Response
@@ -91,20 +91,20 @@ class SolverSettings:
 
     def __post_init__(self):
         if self.method not in METHODS:
-            raise ValueError(f"solver.method must be one of {', '.join(METHODS)}, got {self.method!r}")
+            raise InputError("solver.method", f"must be one of {', '.join(METHODS)}, got {self.method!r}")
         positive("solver.dt", self.dt)
         object.__setattr__(self, "modes", integer_at_least("solver.modes", self.modes, 1))
         if finite("solver.theta", self.theta) < 1.0:
-            raise ValueError(f"solver.theta must be >= 1, got {self.theta!r}")
+            raise InputError("solver.theta", f"must be >= 1, got {self.theta!r}")
         positive("solver.beta", self.beta)
         if finite("solver.gamma", self.gamma) < 0.5:
-            raise ValueError(f"solver.gamma must be >= 0.5, got {self.gamma!r}")
+            raise InputError("solver.gamma", f"must be >= 0.5, got {self.gamma!r}")
         if self.tail != "auto":
             non_negative("solver.tail", self.tail)
         if self.sections is not None:
             n = integer_at_least("bridge.sections", self.sections, 1)
             if n % 2 == 0:
-                raise ValueError(f"bridge.sections must be odd so that the midspan is one of them, got {n}")
+                raise InputError("bridge.sections", f"must be odd so that the midspan is one of them, got {n}")
             object.__setattr__(self, "sections", n)
 
     def tail_time(self, bridge: Bridge) -> float:

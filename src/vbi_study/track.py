@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ._validate import integer_at_least, positive
+from ._validate import InputError, integer_at_least, positive
 
 FRA_AV_CM2 = {1: 1.2107, 2: 1.0181, 3: 0.6816, 4: 0.5376, 5: 0.2095, 6: 0.0339}
 FRA_OMEGA_C = 0.8245
@@ -48,9 +48,9 @@ class TrackSpectrum:
     def __post_init__(self):
         if self.name == "fra":
             if self.track_class not in FRA_AV_CM2:
-                raise ValueError(f"irregularity.class must be an FRA class 1..6, got {self.track_class!r}")
+                raise InputError("irregularity.class", f"must be an FRA class 1..6, got {self.track_class!r}")
         elif self.name not in GERMAN_AV:
-            raise ValueError(f"irregularity.spectrum must be fra, german-low or german-high, got {self.name!r}")
+            raise InputError("irregularity.spectrum", f"must be fra, german-low or german-high, got {self.name!r}")
 
     @property
     def valid_band(self) -> tuple[float, float]:
@@ -91,10 +91,10 @@ class RandomProfile:
     def __post_init__(self):
         lo_w, hi_w = (positive("irregularity.band", b) for b in self.band)
         if not lo_w < hi_w:
-            raise ValueError(f"irregularity.band must be [shortest, longest] wavelength, got {list(self.band)}")
+            raise InputError("irregularity.band", f"must be [shortest, longest] wavelength, got {list(self.band)}")
         vlo, vhi = self.spectrum.valid_band
         if lo_w < vlo * (1 - 1e-9) or hi_w > vhi * (1 + 1e-9):
-            raise ValueError(f"irregularity.band {list(self.band)} m lies outside the {self.spectrum.name} "
+            raise InputError("irregularity.band", f"{list(self.band)} m lies outside the {self.spectrum.name} "
                              f"spectrum's range [{vlo}, {vhi}] m")
         n = integer_at_least("irregularity.components", self.components, 1)
         seed = integer_at_least("irregularity.seed", self.seed, 0)

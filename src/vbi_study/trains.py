@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validate import InputError
 from .vehicles import MovingForces
 
 #: HSLM-A trains: name -> (N intermediate coaches, coach length D [m], bogie axle spacing d [m], P [kN])
@@ -27,7 +28,7 @@ def hslm_a_axles(name: str) -> tuple[np.ndarray, float]:
     coach mirrors the leading one; trailing power car at + 3.525, + 3, + 11, + 3 m.
     """
     if name not in HSLM_A:
-        raise ValueError(f"vehicle.train: unknown HSLM-A train {name!r} (A1..A10)")
+        raise InputError("vehicle.train", f"unknown HSLM-A train {name!r} (A1..A10)", sep=": ")
     N, D, d, P = HSLM_A[name]
     gap = D - 1.5 * d - 3.525 / 2
     x = [0.0, 3.0, 14.0, 17.0, 20.525, 20.525 + d]

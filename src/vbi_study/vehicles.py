@@ -16,7 +16,7 @@ from typing import Union
 
 import numpy as np
 
-from ._validate import finite, non_negative, positive
+from ._validate import InputError, finite, non_negative, positive
 
 #: Standard gravity used by the paper [m/s^2].
 GRAVITY = 9.81
@@ -170,11 +170,11 @@ class MovingForces:
         off = tuple(float(finite("vehicle.axles.offset", o)) for o in self.offsets)
         lds = tuple(float(finite("vehicle.axles.load", p)) for p in self.loads)
         if len(off) == 0:
-            raise ValueError("vehicle.axles must list at least one axle, got []")
+            raise InputError("vehicle.axles", "must list at least one axle, got []")
         if len(off) != len(lds):
-            raise ValueError(f"vehicle.axles: {len(off)} offsets but {len(lds)} loads")
+            raise InputError("vehicle.axles", f"{len(off)} offsets but {len(lds)} loads", sep=": ")
         if min(off) != 0.0 or any(o < 0 for o in off):
-            raise ValueError(f"vehicle.axles.offset must be >= 0 with the leading axle at 0, got {min(off)!r}")
+            raise InputError("vehicle.axles.offset", f"must be >= 0 with the leading axle at 0, got {min(off)!r}")
         object.__setattr__(self, "offsets", off)
         object.__setattr__(self, "loads", lds)
 
@@ -212,16 +212,16 @@ class Train:
     def __post_init__(self):
         veh = tuple(self.vehicles)
         if not veh:
-            raise ValueError("train.cars must hold at least one vehicle")
+            raise InputError("train.cars", "must hold at least one vehicle")
         gaps = self.gaps
         if isinstance(gaps, (int, float)):
             gaps = (float(gaps),) * (len(veh) - 1)
         gaps = tuple(positive("train.spacing", g) for g in gaps)
         if len(gaps) != len(veh) - 1:
-            raise ValueError(f"train.spacing: {len(veh)} vehicles need {len(veh) - 1} gaps, got {len(gaps)}")
+            raise InputError("train.spacing", f"{len(veh)} vehicles need {len(veh) - 1} gaps, got {len(gaps)}", sep=": ")
         for v in veh:
             if not isinstance(v, (FreightCar, MovingForces)):
-                raise ValueError(f"train.cars: unsupported vehicle {v!r}")
+                raise InputError("train.cars", f"unsupported vehicle {v!r}", sep=": ")
         object.__setattr__(self, "vehicles", veh)
         object.__setattr__(self, "gaps", gaps)
 
