@@ -8,7 +8,7 @@ import csv
 from pathlib import Path
 
 from .. import trains
-from .._validate import finite, positive
+from .._validate import InputError, finite, positive
 from ..bridge import Bridge
 from ..irregularity import CosineDip, Smooth
 from ..simulation import SolverSettings
@@ -51,23 +51,30 @@ def build_vehicle(spec: dict):
         spacing = spec["spacing"]
         gaps = tuple(spacing) if isinstance(spacing, list) else spacing
         return Train(cars, gaps)
-    raise ValueError(f"vehicle.kind unknown {kind!r}")
+    raise InputError("vehicle.kind", f"unknown {kind!r}")
 
 
 def axles_from_csv(path) -> MovingForces:
     """A train from a CSV with columns ``offset`` [m] and ``load`` [N] (header required)."""
     p = input_path(path)
     try:
-        rows = list(csv.DictReader(p.open()))
+        with p.open(newline="") as f:
+            rows = list(csv.DictReader(f))
     except OSError as exc:
-        raise ValueError(f"vehicle.path cannot read {path!r}: {exc.strerror}") from None
+        raise InputError("vehicle.path", f"cannot read {path!r}: {exc.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise InputError("vehicle.path", f"{path!r} is not a readable CSV: {exc}") from None
     if not rows or not {"offset", "load"} <= set(rows[0]):
-        raise ValueError(f"vehicle.path {path!r} needs columns 'offset' and 'load'")
-    try:
-        off = [float(r["offset"]) for r in rows]
-        load = [float(r["load"]) for r in rows]
-    except ValueError:
-        raise ValueError(f"vehicle.path {path!r} holds a non-numeric offset or load") from None
+        raise InputError("vehicle.path", f"{path!r} needs columns 'offset' and 'load'")
+    off, load = [], []
+    for i, r in enumerate(rows):
+        try:
+            off.append(finite("vehicle.path", r["offset"]))
+            load.append(finite("vehicle.path", r["load"]))
+        except ValueError:
+            # a short row leaves a column None; text that is no number, or nan/inf
+            raise InputError("vehicle.path", f"{path!r} line {i + 2}: expected a finite offset and load, got "
+                                             f"{r.get('offset')!r}, {r.get('load')!r}") from None
     m = min(off)
     return MovingForces(tuple(o - m for o in off), tuple(load))
 
@@ -85,13 +92,14 @@ def profile_from_csv(path):
 
     p = input_path(path)
     try:
-        rows = list(csv.DictReader(p.open()))
+        with p.open(newline="") as f:
+            rows = list(csv.DictReader(f))
         x = [float(r["x"]) for r in rows]
         r = [float(r["r"]) for r in rows]
     except OSError as exc:
-        raise ValueError(f"irregularity.path cannot read {path!r}: {exc.strerror}") from None
-    except (KeyError, ValueError):
-        raise ValueError(f"irregularity.path {path!r} needs numeric columns 'x' and 'r'") from None
+        raise InputError("irregularity.path", f"cannot read {path!r}: {exc.strerror}") from None
+    except (KeyError, ValueError, TypeError, csv.Error):  # TypeError: a short row
+        raise InputError("irregularity.path", f"{path!r} needs numeric columns 'x' and 'r' in every row") from None
     return SampledProfile(x, r, label=p.name)
 
 
@@ -109,7 +117,7 @@ def build_irregularity(spec: dict, bridge: Bridge | None = None, vehicle_length:
         return build_random(spec)
     if kind == "profile-csv":
         return profile_from_csv(spec["path"])
-    raise ValueError(f"irregularity.kind unsupported {kind!r}")
+    raise InputError("irregularity.kind", f"unsupported {kind!r}")
 
 
 def build_models(case: dict) -> dict:

@@ -38,13 +38,44 @@ def _debug(message: str):
         click.echo(message, err=True)
 
 
-def _load(path):
-    from .study import StudyError, load_study
+def _limits(pairs):
+    """``--limit NAME=VALUE`` pairs applied to the default :class:`~.limits.Limits`."""
+    from .limits import DEFAULT
 
     try:
-        return load_study(path)
-    except StudyError as exc:
+        return DEFAULT.with_overrides(pairs)
+    except ValueError as exc:
         _fail(str(exc))
+
+
+def _load(path, limits=()):
+    """The study at ``path``; an invalid one fails in its one ``file:line: field: problem`` line
+    (exit 2), printed as is so that editors can jump to it."""
+    from .study import StudyError, load_study
+
+    lim = _limits(limits)
+    try:
+        return load_study(path, limits=lim)
+    except StudyError as exc:
+        click.echo(str(exc), err=True)
+        sys.exit(2)
+
+
+LIMIT_HELP = ("Raise (or lower) a resource limit, NAME=VALUE, repeatable: runs, steps, modes, axles, "
+              "components, study_bytes, input_bytes, yaml_nodes, depth (defaults: "
+              "src/vbi_study/pipeline/limits.py, docs/study-reference.md).")
+
+
+def _int_option(text, name, low, allow=()):
+    """An integer option given as text (so that nonsense fails in one line naming the option)."""
+    try:
+        x = int(str(text).strip())
+    except ValueError:
+        _fail(f"{name}: expected an integer, got {text!r}")
+    if x not in allow and x < low:
+        _fail(f"{name}: must be >= {low}" + (f" (or {', '.join(map(str, allow))})" if allow else "")
+              + f", got {x}")
+    return x
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "show_default": True,
@@ -96,7 +127,7 @@ def _warnings_text(df):
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", default="results", type=click.Path(file_okay=False),
               help="Folder that receives <out>/<name>/.")
-@click.option("--jobs", "-j", default=-1, help="Worker processes (-1: all cores).")
+@click.option("--jobs", "-j", default="-1", help="Worker processes (-1: all cores).")
 @click.option("--backend", type=click.Choice(["loky", "dask"]), default="loky",
               help="loky: worker processes on this machine; dask: the workers of a Dask cluster "
                    "(--scheduler, or a local cluster of --jobs processes).")
@@ -111,8 +142,9 @@ def _warnings_text(df):
 @click.option("--repair", is_flag=True,
               help="Set damaged parts of the store aside (damaged/) and compute their runs again.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-@click.option("--batch-size", type=int, default=None, help="Runs per task (default: automatic).")
-def run(study, out, jobs, backend, scheduler, dask_timeout, force, wait_lock, repair, quiet, batch_size):
+@click.option("--batch-size", default=None, help="Runs per task, >= 1 (default: automatic).")
+@click.option("--limit", "limits", multiple=True, metavar="NAME=VALUE", help=LIMIT_HELP)
+def run(study, out, jobs, backend, scheduler, dask_timeout, force, wait_lock, repair, quiet, batch_size, limits):
     """Run STUDY.yaml and store its results in Parquet.
 
     One run writes a store at a time (a second refuses, naming the first one's PID); Ctrl-C or
@@ -121,9 +153,12 @@ def run(study, out, jobs, backend, scheduler, dask_timeout, force, wait_lock, re
     from .runner import RunError, prestart, run_study
     from .store import StoreError
 
+    jobs = _int_option(jobs, "--jobs", 1, allow=(-1,))
+    if batch_size is not None:
+        batch_size = _int_option(batch_size, "--batch-size", 1)
+    s = _load(study, limits)  # before the worker starts: an invalid study fails at once
     if backend == "loky":
-        prestart()  # the worker starts while the study is read and checked
-    s = _load(study)
+        prestart()  # the worker starts while the store is opened and the runs are expanded
     defaults = physics_defaults(s)
     if defaults:
         _info(f"{s.name}: defaults used: {'; '.join(defaults)} (set them in the study to choose)")
@@ -184,10 +219,19 @@ def refinement_plan(study):
 
 @main.command(short_help="List the runs of a study without running them.")
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.option("--limit", default=50, help="Rows to show (0: all).")
-def expand(study, limit):
+@click.option("--rows", default=None, type=int, help="Rows to show (0: all) [default: 50].")
+@click.option("--limit", "limits", multiple=True, metavar="NAME=VALUE",
+              help=LIMIT_HELP + " A plain number is the older spelling of --rows.")
+def expand(study, rows, limits):
     """List the runs of STUDY.yaml without running them, and the refinement runs it plans."""
-    s = _load(study)
+    pairs = [p for p in limits if "=" in p]
+    for p in limits:
+        if "=" not in p:  # `--limit 10`: rows to show, as before --rows
+            rows = _int_option(p, "--limit", 0)
+    limit = 50 if rows is None else rows
+    if limit < 0:
+        _fail(f"--rows: must be >= 0, got {limit}")
+    s = _load(study, pairs)
     keys = s.grid_keys()
     _, plan = refinement_plan(s)
     click.echo(f"{s.n_runs} runs" + (f" {plan}" if plan else ""))

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from .. import presets
 from ..bridge import DAMPING_MODELS
@@ -76,63 +75,9 @@ class StudyError(Exception):
         super().__init__(f"{where}: {field}: {message}" if field else f"{where}: {message}")
 
 
-# --- loading ------------------------------------------------------------------------------
+# --- loading: pipeline/load.py -------------------------------------------------------------
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that remembers the line of every mapping key (no object construction)."""
-
-
-# YAML 1.1 reads 3.5e10 (no exponent sign) as a string; engineers write it anyway.
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."))
-
-
-def _scalar(node):
-    """Construct a scalar node with the safe constructor (no Python objects)."""
-    return yaml.safe_load(yaml.serialize(node))
-
-
-def _load_with_lines(text: str, path):
-    try:
-        node = yaml.compose(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark else None
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise StudyError(path, None, f"malformed YAML: {problem}", line) from None
-    lines: dict[str, int] = {}
-
-    def build(n, prefix):
-        if not n.tag.startswith("tag:yaml.org,2002:") or "python" in n.tag:
-            raise StudyError(path, prefix or None, f"unsupported YAML tag {n.tag!r} (studies are plain data)",
-                             n.start_mark.line + 1)
-        if isinstance(n, yaml.MappingNode):
-            out = {}
-            for k, v in n.value:
-                key = str(_scalar(k))
-                p = f"{prefix}.{key}" if prefix else key
-                if key in out:
-                    raise StudyError(path, p, "duplicate key", k.start_mark.line + 1)
-                lines[p] = k.start_mark.line + 1
-                out[key] = build(v, p)
-            return out
-        if isinstance(n, yaml.SequenceNode):
-            return [build(v, f"{prefix}[{i}]") for i, v in enumerate(n.value)]
-        return _scalar(n)
-
-    if node is None:
-        raise StudyError(path, None, "empty study file")
-    try:
-        data = build(node, "")
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise StudyError(path, None, f"malformed YAML: {getattr(exc, 'problem', None) or exc}",
-                         mark.line + 1 if mark else None) from None
-    if not isinstance(data, dict):
-        raise StudyError(path, None, "a study must be a mapping of keys")
-    return data, lines
+from .load import _Loader, _scalar  # noqa: E402,F401  (re-exported for older imports)
 
 
 # --- type checks --------------------------------------------------------------------------
@@ -142,6 +87,9 @@ def _is_number(x):
 
 
 def _check_type(kind, value, err, field):
+    if _is_number(value) and isinstance(value, int) and kind in (NUMBER, INTEGER, "number-or-auto") \
+            and abs(value) > 2**1023:
+        err(field, f"is too large for a 64-bit float ({len(str(abs(value)))} digits)")
     if kind == NUMBER and not _is_number(value):
         err(field, f"expected a number, got {value!r}")
     if kind == NUMBER and not math.isfinite(value):
@@ -195,62 +143,21 @@ def schema_at(path: str):
 # --- grid ---------------------------------------------------------------------------------
 
 def _axis_values(spec, err, field):
-    if isinstance(spec, list):
-        values = spec
-    elif isinstance(spec, dict) and "linspace" in spec:
-        ls = spec["linspace"]
-        if set(spec) != {"linspace"} or not (isinstance(ls, list) and len(ls) == 3 and all(map(_is_number, ls))):
-            err(field, "linspace takes [start, stop, count]")
-        if not float(ls[2]).is_integer() or ls[2] < 1:
-            err(field, f"linspace count must be a positive integer, got {ls[2]!r}")
-        # rounded to 12 digits like start/stop/step, so 0.02 is stored as 0.02 (equality works)
-        values = [float(round(x, 12)) for x in np.linspace(ls[0], ls[1], int(ls[2]))]
-    elif isinstance(spec, dict) and {"start", "stop", "step"} <= set(spec):
-        if set(spec) != {"start", "stop", "step"} or not all(_is_number(spec[k]) for k in spec):
-            err(field, "a range takes numbers start, stop and step")
-        a, b, h = (float(spec[k]) for k in ("start", "stop", "step"))
-        if h == 0 or (b - a) / h < 0:
-            err(field, f"empty range: start {a:g}, stop {b:g}, step {h:g}")
-        count = int(math.floor((b - a) / h + 1e-9)) + 1
-        # endpoint included when it lies on the step (to 1e-9 of a step); values rounded to 12 digits
-        values = [float(round(a + i * h, 12)) for i in range(count)]
-    else:
-        err(field, "a grid axis is a list, {linspace: [a, b, n]} or {start, stop, step}")
-    if len(values) == 0:
-        err(field, "empty grid axis")
-    return values
+    """The values of one grid axis (counted before they are built: ``pipeline/validate.py``)."""
+    from .validate import axis_count, axis_values
+
+    axis_count(spec, err, field)
+    return axis_values(spec)
 
 
-def grid_axes(grid, err):
-    """List of axes; each axis is (keys tuple, list of value tuples)."""
-    if grid is None:
-        return []
-    if not isinstance(grid, dict) or not grid:
-        err("grid", "expected a non-empty mapping of dotted keys to values")
-    axes = []
-    for key, spec in grid.items():
-        if key == "zip":
-            groups = spec if isinstance(spec, list) else [spec]
-            for gi, group in enumerate(groups):
-                if not isinstance(group, dict) or not group:
-                    err(f"grid.zip[{gi}]", "expected a mapping of dotted keys to equal-length axes")
-                cols = {k: _axis_values(v, err, f"grid.zip[{gi}].{k}") for k, v in group.items()}
-                lengths = {len(v) for v in cols.values()}
-                if len(lengths) != 1:
-                    err(f"grid.zip[{gi}]", f"zipped axes must have equal lengths, got {sorted(lengths)}")
-                keys = tuple(cols)
-                axes.append((keys, list(zip(*cols.values()))))
-        else:
-            axes.append(((key,), [(v,) for v in _axis_values(spec, err, f"grid.{key}")]))
-    for keys, _ in axes:
-        for k in keys:
-            if schema_at(k) is None or k in ("grid", "name", "description", "histories", "reference"):
-                parts = k.split(".")
-                parent = schema_at(".".join(parts[:-1])) if len(parts) > 1 else SCHEMA
-                close = difflib.get_close_matches(parts[-1], list(parent), n=1) if isinstance(parent, dict) else []
-                hint = f" (did you mean '{'.'.join(parts[:-1] + [close[0]])}'?)" if close else ""
-                err(f"grid.{k}", f"names no parameter of the study{hint}")
-    return axes
+def grid_axes(grid, err, limits=None):
+    """List of axes; each axis is (keys tuple, list of value tuples).  Checked as
+    :func:`load_study` checks them (run count, repeated keys) with ``limits``."""
+    from .limits import DEFAULT
+    from .validate import Axis, grid_plan
+
+    specs, _ = grid_plan(grid, 1, err, limits or DEFAULT)
+    return [(ax.keys, ax.values) for ax in (Axis(f, k, g) for f, k, g in specs)]
 
 
 def set_path(data: dict, path: str, value):
@@ -627,86 +534,26 @@ def _raise_plain(field, message):
     raise ValueError(f"{field}: {message}")
 
 
-def load_study(path) -> Study:
-    """Parse and validate a study file; raise :class:`StudyError` before anything runs."""
+def load_study(path, limits=None) -> Study:
+    """Parse and validate a study file; raise :class:`StudyError` before anything runs.
+
+    Reading (``pipeline/load.py``: size, encoding, YAML depth and aliases) and checking
+    (``pipeline/validate.py``: schema, resolution, physics, the :class:`~.limits.Limits`) are
+    bounded whatever the input; ``limits`` overrides the defaults of :mod:`.limits`."""
+    from .limits import DEFAULT
+    from .load import load_with_lines, read_text
+    from .validate import validate
+
+    limits = DEFAULT if limits is None else limits
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise StudyError(path, None, f"cannot read: {exc.strerror}") from None
-    data, lines = _load_with_lines(text, path)
-
-    def err(field, message):
-        line = None
-        f = field or ""
-        while f and line is None:
-            line = lines.get(f)
-            f = f.rsplit(".", 1)[0] if "." in f else ""
-        raise StudyError(path, field, message, line)
-
-    _check_mapping(data, SCHEMA, err)
-    name = data.get("name")
-    if name is None:
-        err("name", "missing")
-    if not NAME_RE.match(name) or ".." in name:
-        err("name", f"must be letters, digits, '.', '_' or '-' (no path), got {name!r}")
-    axes = grid_axes(data.get("grid"), err)
-    if "grid" in data and not axes:
-        err("grid", "empty grid")
-    raw = {k: v for k, v in data.items()
-           if k not in ("name", "description", "grid", "histories", "reference", "seeds", "refine")}
-    refine = data.get("refine")
-    if refine is not None:
-        from ..response import ALL_METRICS
-
-        if not any("speed" in ks for ks, _ in axes):
-            err("refine", "needs a speed axis in the grid")
-        if refine.get("metric", "bridge_mid_acc_max") not in ALL_METRICS:
-            err("refine.metric", f"unknown metric {refine.get('metric')!r}")
-        for k in ("width", "step"):
-            if k in refine and not refine[k] > 0:
-                err(f"refine.{k}", f"must be positive, got {refine[k]!r}")
-        if "peaks" in refine and refine["peaks"] < 1:
-            err("refine.peaks", f"must be >= 1, got {refine['peaks']!r}")
-    seeds = int(data.get("seeds", 1))
-    if seeds < 1:
-        err("seeds", f"must be >= 1, got {seeds}")
-    if seeds > 1 and raw.get("irregularity", {}).get("kind") != "random":
-        err("seeds", "needs irregularity.kind: random")
-    base_dir = path.resolve().parent
-    base = resolve_case(raw, err, base_dir)
-    validate_case(base, err, base_dir)
-    # each grid value applied alone to the base case must build (combinations are checked at run time)
-    for keys, values in axes:
-        for vals in values:
-            r = copy.deepcopy(raw)
-            for k, v in zip(keys, vals):
-                kind = schema_at(k)
-                if not isinstance(kind, dict):
-                    _check_type(kind, v, err, f"grid.{k}")
-                set_path(r, k, v)
-            field_err = _grid_err(err, keys)
-            validate_case(resolve_case(r, field_err, base_dir), field_err, base_dir)
-    ref = data.get("reference")
-    return Study(path=path, text=text, name=name, raw=raw, base=base, axes=axes,
-                 histories=bool(data.get("histories", False)), seeds=seeds, reference=ref,
-                 refine=refine)
-
-
-def _grid_err(err, keys):
-    def e(field, message):
-        err(f"grid.{keys[0]}" if field not in keys else f"grid.{field}", f"{field}: {message}")
-    return e
+    text = read_text(path, limits)
+    data, lines = load_with_lines(text, path, limits)
+    return validate(path, data, lines, text, limits)
 
 
 def validate_case(case: dict, err, base_dir=None):
-    """Build the models of a case; turn their ``ValueError`` into a study error."""
-    from .build import build_models, inputs_from
+    """Build the models of a case; a core :class:`~vbi_study._validate.InputError` becomes a
+    study error on its field (structured: no message parsing)."""
+    from .validate import build_case
 
-    try:
-        with inputs_from(base_dir):
-            build_models(case)
-    except ValueError as exc:
-        msg = str(exc)
-        field = msg.split(" ", 1)[0] if " " in msg else None
-        err(field.rstrip(":") if field else None, msg.split(" ", 1)[1] if field else msg)
+    build_case(case, err, base_dir)
