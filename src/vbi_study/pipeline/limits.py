@@ -33,18 +33,23 @@ class Limits:
         Axles of a vehicle or train (``vehicle.cars`` x counts, moving forces, CSV rows) [-].  1000:
         a 250-car freight train of ~4 km; the coupling matrices are dense ``axles x axles``
         (1000 -> 8 MB each), so this also bounds the memory of building one vehicle.
+    sections : int
+        Deck sections of the deck metrics ``bridge.sections`` [-].  1001: 25 times the default
+        ``8 n + 1`` of five modes (41); each section is evaluated at every step.
     components : int
         Cosines of a random profile ``irregularity.components`` [-].  10^5: 200 x the committed
         500 and 50 x the default 2000; the profile table costs components x nodes flops.
     study_bytes : int
-        Size of a study file [bytes].  1 MiB: the committed studies are < 3 kB; parsing 1 MiB of
-        YAML takes well under a second.
+        Size of a study file [bytes].  256 KiB: the committed studies are < 3 kB (long sweeps are
+        written as ``{start, stop, step}`` or ``linspace``); with ``yaml_nodes`` it keeps the
+        reading of any study file below ~0.5 s.
     input_bytes : int
         Size of an input file (``vehicle.path``, ``irregularity.path``) [bytes].  64 MiB: a profile
         sampled every 1 mm over 2 km is ~50 MB of CSV.
     yaml_nodes : int
-        YAML nodes of a study after alias expansion [-].  2 x 10^5: refuses a "billion laughs"
-        before it is expanded; a study with 10^5 explicit grid values still loads.
+        YAML nodes of a study after alias expansion [-].  2 x 10^4: refuses a "billion laughs"
+        before it is expanded; a study with 10^4 explicit grid values still loads (reading costs
+        ~20 us a node, so any study is read in < 0.5 s).
     depth : int
         Nesting depth of YAML collections [-].  32: a study nests at most ~6 deep
         (``grid.zip[0].irregularity`` lists of mappings); deep nesting would exhaust the stack.
@@ -54,10 +59,11 @@ class Limits:
     steps: int = 2_000_000
     modes: int = 500
     axles: int = 1000
+    sections: int = 1001
     components: int = 100_000
-    study_bytes: int = 1 << 20
+    study_bytes: int = 256 << 10
     input_bytes: int = 64 << 20
-    yaml_nodes: int = 200_000
+    yaml_nodes: int = 20_000
     depth: int = 32
 
     def __post_init__(self):

@@ -48,11 +48,18 @@ def _error(path, field, message, line=None):
     return StudyError(path, field, message, line)
 
 
+_SCALARS = {tag: fn for tag, fn in _Loader.yaml_constructors.items()
+            if tag and tag.startswith("tag:yaml.org,2002:")}
+
+
 def _scalar(node):
     """Construct a scalar node with the safe constructor (no Python objects)."""
-    value = _CONSTRUCTOR.construct_object(node)
-    _CONSTRUCTOR.constructed_objects.clear()
-    return value
+    fn = _SCALARS.get(node.tag)
+    if fn is None:
+        value = _CONSTRUCTOR.construct_object(node)
+        _CONSTRUCTOR.constructed_objects.clear()
+        return value
+    return fn(_CONSTRUCTOR, node)
 
 
 def _line_of(exc, text: str):
@@ -135,9 +142,10 @@ def scan(text: str, path, limits: Limits = DEFAULT) -> None:
     sizes: dict = {}
     total = 0
 
-    def child(size, line):
+    def child(size, line, new=None):
+        """A node of ``size`` nodes (``new`` of them not counted yet) joins its parent."""
         nonlocal total
-        total += size
+        total += size if new is None else new
         if frames:
             top = frames[-1]
             top[2] += size
@@ -163,8 +171,7 @@ def scan(text: str, path, limits: Limits = DEFAULT) -> None:
                 kind, _k, size, anchor, _ = frames.pop()
                 if anchor is not None:
                     sizes[anchor] = size + 1
-                child(size + 1, line)
-                total -= size  # the children were counted as they came
+                child(size + 1, line, new=1)  # its children were counted as they came
             elif isinstance(ev, (yaml.ScalarEvent, yaml.AliasEvent)):
                 size = 1 if isinstance(ev, yaml.ScalarEvent) else sizes.get(ev.anchor, 1)
                 if isinstance(ev, yaml.ScalarEvent) and ev.anchor is not None:

@@ -67,6 +67,38 @@ def _cell(text) -> str:
     return str(text).replace("|", "\\|")
 
 
+def limits_section() -> list:
+    """The resource limits (:class:`~vbi_study.pipeline.limits.Limits`) and their defaults."""
+    import dataclasses
+    import inspect
+
+    from .limits import DEFAULT, Limits
+
+    doc = inspect.getdoc(Limits).split("\n")
+    meaning, name = {}, None
+    for line in doc:
+        head = line.split(" : ")[0].strip()
+        if " : " in line and head in Limits.names():
+            name = head
+            meaning[name] = []
+        elif name and line.startswith("    "):
+            meaning[name].append(line.strip())
+    L = ["## Limits", "",
+         "A study is refused when it loads (one line, exit 2, nothing written) if it exceeds one of these "
+         "limits. Raise one with `vbi-study run/expand --limit NAME=VALUE` (repeatable) or "
+         "`load_study(path, limits=Limits(NAME=VALUE))`; the defaults live in "
+         "`src/vbi_study/pipeline/limits.py`.", "",
+         "| limit | default | what it bounds and why |", "|---|---|---|"]
+    for f in dataclasses.fields(Limits):
+        L.append(f"| `{f.name}` | {getattr(DEFAULT, f.name):,} | {_cell(' '.join(meaning.get(f.name, [])))} |")
+    L += ["", "Besides the limits, values outside physically sane bounds are refused (masses, inertias, "
+          "stiffnesses, E, I, damping ratio, gravity; `BOUNDS` in `src/vbi_study/pipeline/validate.py`), "
+          "Wilson-theta outside [1.37, 2.0] and Newmark outside its unconditionally stable range "
+          "(gamma >= 1/2, beta >= (gamma + 1/2)^2 / 4) are errors, and a cosine dip must lie at least "
+          "partly on the span and be no longer than it.", ""]
+    return L
+
+
 def render() -> str:
     leaves = schema_leaves()
     L = ["# Study reference", "",
@@ -96,6 +128,7 @@ def render() -> str:
           "included when it lies on the step). Both generated forms are rounded to 12 decimals, so "
           "`{linspace: [0.01, 0.03, 3]}` stores exactly 0.02. `zip: [{key: [...], key2: [...]}]` varies "
           "equal-length axes together; `seeds: N` adds N random profiles per point.", ""]
+    L += limits_section()
     L += ["## Metrics (summary columns)", "", "| column | unit | meaning |", "|---|---|---|"]
     L += [f"| `{m}` | {_cell(pretty_unit(u))} | {_cell(d)} |" for m, (u, d) in METRIC_INFO.items()]
     L += ["", "Every run also has: " + "; ".join(

@@ -333,6 +333,9 @@ def check_case(case: dict, err, limits: Limits):
                                    "use beta >= that (average acceleration: beta = 1/4, gamma = 1/2)")
     _check_vehicle(case["vehicle"], err, "vehicle")
     br = case["bridge"]
+    sections = br.get("sections")
+    if _num(sections) and sections > limits.sections:
+        err("bridge.sections", exceeded(limits, "sections", sections, "sections"))
     for k in ("E", "I", "mass", "damping_ratio"):
         _bound(err, f"bridge.{k}", f"bridge.{k}", br.get(k))
     _bound(err, "gravity", "gravity", case.get("gravity"))
