@@ -261,3 +261,24 @@ def test_default_limits_admit_the_benchmark_and_a_long_train(tmp_path):
                                           "vehicle: {kind: train, cars: [{preset: lou-zeng-2007, count: 20}], spacing: 3.0}")
                    .replace("dt: 0.005, modes: 1", "dt: 0.001, modes: 30").replace("27.78", "10.0"))
     assert load_study(train).base["solver"]["modes"] == 30
+
+
+def test_generated_axes_keep_the_historical_values():
+    """The vectorised expansion gives the values (so the run ids) of the historical one:
+    ``round(x, 12)`` of numpy floats for linspace, of Python floats for ranges."""
+    import math
+
+    import numpy as np
+
+    from vbi_study.pipeline.validate import axis_values
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        a, b = sorted(float(x) for x in rng.uniform(-50.0, 100.0, 2))
+        n = int(rng.integers(2, 3000))
+        old = [float(round(x, 12)) for x in np.linspace(a, b, n)]
+        assert [x.hex() for x in axis_values({"linspace": [a, b, n]})] == [x.hex() for x in old]
+        h = float(rng.choice([0.1, 0.25, 0.01, 1e-3, 0.5, 2.5, 1 / 3]))
+        count = int(math.floor((b - a) / h + 1e-9)) + 1
+        old = [float(round(a + i * h, 12)) for i in range(count)]
+        assert [x.hex() for x in axis_values({"start": a, "stop": b, "step": h})] == [x.hex() for x in old]

@@ -205,6 +205,9 @@ def load_with_lines(text: str, path, limits: Limits = DEFAULT):
         if isinstance(n, yaml.MappingNode):
             out = {}
             for k, v in n.value:
+                if not k.tag.startswith("tag:yaml.org,2002:") or "python" in k.tag:
+                    raise _error(path, prefix or "yaml", f"unsupported YAML tag {k.tag!r} (studies are plain data)",
+                                 k.start_mark.line + 1)
                 if not isinstance(k, yaml.ScalarNode):
                     raise _error(path, prefix or "yaml", "a key must be a plain name, not a collection",
                                  k.start_mark.line + 1)

@@ -133,12 +133,14 @@ def axis_array(spec):
         return None
     if "linspace" in spec:
         a, b, n = spec["linspace"]
-        # rounded to 12 digits like start/stop/step, so 0.02 is stored as 0.02 (equality works)
-        return round12(np.linspace(a, b, int(n)))
+        # rounded to 12 digits, so 0.02 is stored as 0.02 (equality works); numpy's rounding,
+        # as round() of the numpy floats of the historical expansion gave (the run ids hold it)
+        return np.round(np.linspace(a, b, int(n)), 12)
     a, b, h = (float(spec[k]) for k in ("start", "stop", "step"))
     count = int(math.floor((b - a) / h + 1e-9)) + 1
     # endpoint included when it lies on the step (to 1e-9 of a step); values rounded to 12 digits
-    # (a + i h in float64 is the same product and sum as Python's a + i * h)
+    # (a + i h in float64 is the same product and sum as Python's a + i * h; Python's round,
+    # as the historical expansion used on Python floats)
     return round12(a + np.arange(count, dtype=np.float64) * h)
 
 
