@@ -79,7 +79,7 @@ CASES = [
     ("train-list-10000", BASE.replace("vehicle: {preset: lou-zeng-2007}",
                                       "vehicle:\n  kind: train\n  spacing: 3.0\n  cars: ["
                                       + ", ".join(["{preset: lou-zeng-2007}"] * 10000) + "]"),
-     "vehicle.cars[6663].preset", 5),  # the YAML node limit fires first
+     "vehicle.cars[3330]", 5),  # the YAML node limit fires first
     ("train-list-1000", BASE.replace("vehicle: {preset: lou-zeng-2007}",
                                      "vehicle:\n  kind: train\n  spacing: 3.0\n  cars: ["
                                      + ", ".join(["{preset: lou-zeng-2007}"] * 1000) + "]"),
@@ -93,9 +93,9 @@ CASES = [
      "irregularity.components", 6),
     ("seed-beyond-int64", BASE + RANDOM.replace("seed: 1", "seed: 100000000000000000000000"),
      "irregularity.seed", 6),
-    ("laughs-top", BASE + laughs(), "l4[0]", 10),
+    ("laughs-top", BASE + laughs(), "l3[7]", 9),
     ("laughs-section", BASE.replace("solver: {method: wilson-theta, dt: 0.005, modes: 1}",
-                                    "solver:\n" + laughs("  ")), "solver.l4[0]", 10),
+                                    "solver:\n" + laughs("  ")), "solver.l3[7]", 9),
     ("nesting-1e4", BASE + "description: " + "[" * 10_000 + "]" * 10_000 + "\n", "description[0]", 6),
     ("nesting-1e5", BASE + "grid:\n  speed: " + "[" * 100_000 + "]" * 100_000 + "\n", "grid.speed[0]", 7),
     ("nesting-1e4-mappings", BASE + "grid:\n  speed: " + "{a: " * 10_000 + "1" + "}" * 10_000 + "\n",
@@ -105,8 +105,8 @@ CASES = [
     ("utf-16", BASE.encode("utf-16"), "encoding", 1),
     ("utf-16-no-bom", BASE.encode("utf-16-le"), "encoding", 1),
     ("huge-file", BASE + ("# padding\n" * 200_000), "file", 1),
-    ("many-nodes", G + "  speed: [" + ", ".join(["1"] * 60_000) + "]\n", "grid.speed[19978]", 7),
-    ("invalid-last-of-19000", G + "  speed: [" + ", ".join(["20.0"] * 19_000) + ", -1.0]\n", "grid.speed", 7),
+    ("many-nodes", G + "  speed: [" + ", ".join(["1"] * 60_000) + "]\n", "grid.speed[9978]", 7),
+    ("invalid-last-of-9000", G + "  speed: [" + ", ".join(["20.0"] * 9_000) + ", -1.0]\n", "grid.speed", 7),
     ("name-300", BASE.replace("name: x", "name: " + "a" * 300), "name", 1),
     ("name-newline", BASE.replace("name: x", 'name: "abc\\n"'), "name", 1),
     ("batch-of-runs-reference", BASE + "reference: {table: nope}\n", "reference.table", 6),

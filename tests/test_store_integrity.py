@@ -347,7 +347,8 @@ def test_force_keeps_other_versions_rows(tmp_path):
 def test_memory_error_and_unstorable_value_isolated_manifest_truthful(tmp_path):
     out = tmp_path / "out"
     p = write(tmp_path, "grid:\n  solver.modes: [1, 3, 1000000]\n", name="mem")
-    r = invoke("run", p, "--out", out, "-q")
+    # 10^6 modes exceed the modes limit at load; raised, the run reaches the kernel's MemoryError
+    r = invoke("run", p, "--out", out, "-q", "--limit", "modes=1000000")
     assert r.exit_code == 1 and "2 ok, 1 failed" in r.output and "MemoryError" in r.output, r.output
     df = direct_rows(out / "mem").set_index("solver_modes")
     assert df.loc[1000000, "status"] == "failed" and "MemoryError" in df.loc[1000000, "error"]
@@ -356,11 +357,10 @@ def test_memory_error_and_unstorable_value_isolated_manifest_truthful(tmp_path):
     assert (m["status"], m["ok"], m["failed"], m["missing"]) == ("complete", 2, 1, 0)
     p = write(tmp_path, "irregularity: {kind: random, spectrum: fra, class: 5, components: 20}\n"
                         "grid:\n  irregularity.seed: [1, 1.0e+23]\n", name="seed")
+    # a seed beyond int64 is refused when the study loads now (issue 11): one line, nothing stored
     r = invoke("run", p, "--out", out, "-q")
-    assert r.exit_code == 1 and "1 ok, 1 failed" in r.output and "does not fit" in r.output, r.output
-    m = json.loads((out / "seed" / "manifest.json").read_text())
-    assert (m["status"], m["ok"], m["failed"]) == ("complete", 1, 1)
-    assert len(direct_rows(out / "seed")) == 2
+    assert r.exit_code == 2 and "grid.irregularity.seed: must be an integer in 0 .. 2^63 - 1" in r.output, r.output
+    assert not (out / "seed").exists()
 
 
 # --- 5. signals ---------------------------------------------------------------------------------
@@ -372,7 +372,8 @@ def test_signal_stops_a_long_kernel_with_jobs_1(tmp_path, sig):
     # the first run is short; the second (1e-5 m/s) would take hours in the kernel
     p = write(tmp_path, "grid:\n  speed: [27.78, 1.0e-5]\n", name="sig")
     out = tmp_path / "out"
-    proc = subprocess.Popen(CLI + ["run", str(p), "--out", str(out), "-q", "--jobs", "1", "--batch-size", "1"],
+    proc = subprocess.Popen(CLI + ["run", str(p), "--out", str(out), "-q", "--jobs", "1", "--batch-size", "1",
+                                   "--limit", "steps=1000000000"],  # 6e8 steps: past the default limit
                             stderr=subprocess.PIPE, text=True)
     journal = out / "sig" / "journal.jsonl"
     deadline = time.time() + 60

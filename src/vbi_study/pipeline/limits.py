@@ -47,9 +47,10 @@ class Limits:
         Size of an input file (``vehicle.path``, ``irregularity.path``) [bytes].  64 MiB: a profile
         sampled every 1 mm over 2 km is ~50 MB of CSV.
     yaml_nodes : int
-        YAML nodes of a study after alias expansion [-].  2 x 10^4: refuses a "billion laughs"
-        before it is expanded; a study with 10^4 explicit grid values still loads (reading costs
-        ~20 us a node, so any study is read in < 0.5 s).
+        YAML nodes of a study after alias expansion [-].  10^4: refuses a "billion laughs"
+        before it is expanded; the committed studies have < 200, and long sweeps are written as
+        ranges; reading costs up to ~40 us a node on a busy machine, so any study is read in
+        < 0.5 s.
     depth : int
         Nesting depth of YAML collections [-].  32: a study nests at most ~6 deep
         (``grid.zip[0].irregularity`` lists of mappings); deep nesting would exhaust the stack.
@@ -63,7 +64,7 @@ class Limits:
     components: int = 100_000
     study_bytes: int = 256 << 10
     input_bytes: int = 64 << 20
-    yaml_nodes: int = 20_000
+    yaml_nodes: int = 10_000
     depth: int = 32
 
     def __post_init__(self):

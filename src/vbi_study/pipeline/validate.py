@@ -214,7 +214,7 @@ def count_cars(spec, err, field, limits: Limits):
             cars = [{"count": spec["count"]}]
         if not isinstance(cars, list):
             return
-        axles = 0
+        axles = ncars = 0
         for i, c in enumerate(cars):
             if not isinstance(c, dict):
                 return
@@ -223,11 +223,10 @@ def count_cars(spec, err, field, limits: Limits):
                 else f"{field}.count"
             if not (_num(count) and math.isfinite(count) and float(count).is_integer() and count >= 1):
                 err(cf, f"expected a positive integer, got {count!r}")
-            per = _axles_of(c)
-            axles += int(count) * per
+            axles += int(count) * _axles_of(c)
+            ncars += int(count)
             if axles > limits.axles:
-                err(cf, exceeded(limits, "axles", axles, "axles", f" ({int(count):,} cars x {per} axles"
-                                 + (" and earlier cars)" if i else ")")))
+                err(cf, exceeded(limits, "axles", axles, "axles", f" ({ncars:,} cars so far)"))
         if len(cars) > limits.axles:
             err(f"{field}.cars", exceeded(limits, "axles", len(cars), "cars"))
     elif kind == "moving-force":
