@@ -613,8 +613,13 @@ def validate(path, data: dict, lines: dict, text: str, limits: Limits = DEFAULT)
             if "irregularity.seed" in ax.keys:
                 err(ax.key_field("irregularity.seed"), "varies nothing: only a random irregularity "
                     "has a seed (identical physics under different run ids)")
+    gridded = [k for ax in axes_checked for k in ax.keys]
+
+    def in_grid(f):
+        return any(f == k or f.startswith(k + ".") or k.startswith(f + ".") for k in gridded)
+
     steps, parts = run_steps(models)
-    if steps > limits.steps:
+    if steps > limits.steps and not in_grid(steps_field(parts)):  # else the grid values decide
         err(steps_field(parts), steps_message(limits, steps, parts))
     # each grid value applied alone to the base case must build (combinations are checked at
     # run time), and the costliest value of every axis is combined for the steps check
@@ -631,9 +636,10 @@ def validate(path, data: dict, lines: dict, text: str, limits: Limits = DEFAULT)
                 set_path(r, k, v)
             _case, m = checked(r, e)
             s, p = run_steps(m)
-            if s > limits.steps:
+            if s > limits.steps:  # blamed on the grid value, or on the base value it runs with
                 f = steps_field(p)
-                e(f, steps_message(limits, s, p))
+                (e if f in ax.keys or any(f.startswith(k + ".") for k in ax.keys) else err)(
+                    f, steps_message(limits, s, p))
             if s > best[0]:
                 best = (s, i, p)
         worst.append((ax, best[1]))
