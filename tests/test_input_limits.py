@@ -112,7 +112,7 @@ CASES = [
     ("invalid-last-of-9000", G + "  speed: [" + ", ".join(["20.0"] * 9_000) + ", -1.0]\n", "grid.speed", 7),
     ("name-300", BASE.replace("name: x", "name: " + "a" * 300), "name", 1),
     ("name-newline", BASE.replace("name: x", 'name: "abc\\n"'), "name", 1),
-    ("batch-of-runs-reference", BASE + "reference: {table: nope}\n", "reference.table", 6),
+    ("reference-table-nope", BASE + "reference: {table: nope}\n", "reference.table", 6),
     ("theta-1e10", BASE.replace("modes: 1}", "modes: 1, theta: 1.0e+10}"), "solver.theta", 5),
     ("theta-1.2", BASE.replace("modes: 1}", "modes: 1, theta: 1.2}"), "solver.theta", 5),
     ("newmark-beta", BASE.replace("method: wilson-theta", "method: newmark, beta: 0.1"), "solver.beta", 5),

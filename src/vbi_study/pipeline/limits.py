@@ -11,6 +11,7 @@ margins.  Override them with ``vbi-study run/expand --limit NAME=VALUE`` (repeat
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 
@@ -106,9 +107,13 @@ def exceeded(limits: Limits, name: str, found, noun: str, detail: str = "") -> s
     """The message of a limit that is exceeded: the value found (``found`` ``noun``, e.g.
     ``100,000,000 runs``), the limit, what would be needed and how to override it."""
     try:
-        need = f"{int(found):d}" if float(found) < 1e15 else f"{float(found):.3g}"
+        too_big = float(found) >= 2**63
+        need = f"{int(found):d}" if isinstance(found, int) else f"{math.ceil(float(found)):d}"
         shown = f"{float(found):,.0f}" if float(found) < 1e15 else f"{float(found):.3g}"
     except (OverflowError, ValueError):
-        need = shown = str(found)
+        too_big, need, shown = True, str(found), str(found)
+    if too_big:
+        return (f"{shown} {noun}{detail} exceed the limit {name} = {getattr(limits, name):,}, and any "
+                f"limit (at most 2^63 - 1)")
     return (f"{shown} {noun}{detail} exceed the limit {name} = {getattr(limits, name):,}; if intended, "
             f"raise it to at least {need}: --limit {name}={need} (or load_study(path, limits=Limits({name}={need})))")

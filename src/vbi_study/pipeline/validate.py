@@ -310,7 +310,18 @@ def _check_vehicle(spec, err, field):
 def check_case(case: dict, err, limits: Limits):
     """Physics and limits of a resolved case that the core does not check (or checks only by
     allocating): modes, random components and seed, integrator parameters, sane bounds, the
-    placement of a cosine dip."""
+    placement of a cosine dip.
+
+    Integrators (errors, not warnings: a study states its scheme once for many runs, and an
+    unstable one makes every run's peaks meaningless rather than slightly off):
+
+    * Wilson-theta must have ``1.37 <= theta <= 2.0``: it is unconditionally stable for
+      ``theta >= 1.37`` (Bathe, K.-J. & Wilson, E. L., "Stability and accuracy analysis of direct
+      integration methods", Earthquake Eng. Struct. Dyn. 1, 283-291, 1973) and its period
+      elongation and amplitude decay grow quickly beyond 2; the paper uses 1.4.
+    * Newmark must be unconditionally stable: ``gamma >= 1/2`` and
+      ``beta >= (gamma + 1/2)^2 / 4`` (average acceleration 1/4, 1/2 is the default); below that
+      the modes above a frequency set by ``dt`` grow without bound."""
     solver = case["solver"]
     modes = solver.get("modes")
     if _num(modes) and modes > limits.modes:
