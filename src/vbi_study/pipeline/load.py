@@ -43,7 +43,7 @@ _CONSTRUCTOR = _Loader("")
 
 
 def _error(path, field, message, line=None):
-    from .study import StudyError
+    from .schema import StudyError
 
     return StudyError(path, field, message, line)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..metrics import HISTORY_INFO, METRIC_INFO
 from .columns import PARAMETERS, RUN_COLUMNS, pretty_unit
-from .study import IRREGULARITY_KINDS, SCHEMA, VEHICLE_KINDS
+from .schema import IRREGULARITY_KINDS, SCHEMA, VEHICLE_KINDS
 
 SECTIONS = [
     ("Top level", ""), ("vehicle", "vehicle."), ("bridge", "bridge."), ("irregularity", "irregularity."),

@@ -24,6 +24,8 @@ import numpy as np
 
 from .._validate import InputError
 from .limits import DEFAULT, Limits, exceeded
+from .resolve import resolve_case, set_path
+from .schema import NAME_RE, SCHEMA, StudyError, check_mapping, check_type, schema_at
 
 #: Axes with at most this many values have every distinct value built; longer ones their extremes.
 ROWS_BUILT = 64
@@ -504,7 +506,6 @@ def check_top_column(key, arr, e):
 def rows_to_build(axis: Axis, e) -> list:
     """Indices of the value tuples of ``axis`` to build: every distinct one of a short axis, the
     rows of each column's extremes of a long one (numeric columns checked as whole arrays)."""
-    from .study import _check_type, schema_at
 
     n = len(axis.values)
     if n <= ROWS_BUILT:
@@ -522,7 +523,7 @@ def rows_to_build(axis: Axis, e) -> list:
             # a list with something that is no number: name the first one
             for v in col:
                 if not (key == "approach" and (v == "auto" or v is None)):
-                    _check_type(kind if kind != "number-or-auto" else "number", v, e, key)
+                    check_type(kind if kind != "number-or-auto" else "number", v, e, key)
             arr = _float_array([v for v in col if v != "auto" and v is not None]) if key == "approach" else None
         if arr is None:  # strings, mappings, "auto" mixed in: every distinct value
             seen = {}
@@ -550,17 +551,16 @@ def rows_to_build(axis: Axis, e) -> list:
     return sorted(rows)
 
 
-def validate(path, data: dict, lines: dict, text: str, limits: Limits = DEFAULT):
-    """The :class:`~vbi_study.pipeline.study.Study` of checked data, or a ``StudyError``."""
-    from .study import (NAME_RE, SCHEMA, Study, StudyError, _check_mapping, _check_type, resolve_case,
-                        schema_at, set_path)
+def validate(path, data: dict, lines: dict, text: str, limits: Limits = DEFAULT) -> dict:
+    """The fields of the :class:`~vbi_study.pipeline.study.Study` of checked data, or a
+    ``StudyError``."""
 
     path = Path(path)
 
     def err(field, message):
         raise StudyError(path, field or "study", message, line_of(lines, field))
 
-    _check_mapping(data, SCHEMA, err)
+    check_mapping(data, SCHEMA, err)
     name = data.get("name")
     if name is None:
         err("name", "missing")
@@ -643,7 +643,7 @@ def validate(path, data: dict, lines: dict, text: str, limits: Limits = DEFAULT)
             for k, v in zip(ax.keys, ax.values[i]):
                 kind = schema_at(k)
                 if not isinstance(kind, dict):
-                    _check_type(kind, v, e, k)
+                    check_type(kind, v, e, k)
                 set_path(r, k, v)
             _case, m = checked(r, e)
             s, p = run_steps(m)
@@ -671,9 +671,8 @@ def validate(path, data: dict, lines: dict, text: str, limits: Limits = DEFAULT)
                           if k == f or f.startswith(k + ".")), f)
             err(blame, steps_message(limits, s, p).replace(
                 " per run", " in the costliest run (the grid's extreme values together)", 1))
-    return Study(path=path, text=text, name=name, raw=raw, base=base, axes=axes,
-                 histories=bool(data.get("histories", False)), seeds=seeds, reference=ref,
-                 refine=refine)
+    return dict(path=path, text=text, name=name, raw=raw, base=base, axes=axes,
+                histories=bool(data.get("histories", False)), seeds=seeds, reference=ref, refine=refine)
 
 
 def _raise_value(field, message):

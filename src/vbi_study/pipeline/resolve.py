@@ -1,0 +1,252 @@
+"""Stage "validate", resolution: presets expanded and defaults filled, so that a case holds
+everything that is hashed into its run id and run."""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+from pathlib import Path
+
+from .. import presets
+from ..bridge import DAMPING_MODELS
+from .schema import FREIGHT_KEYS, IRREGULARITY_KINDS, SERVICES, VEHICLE_KINDS, is_number, unknown_key
+
+
+def set_path(data: dict, path: str, value):
+    parts = path.split(".")
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = copy.deepcopy(value)
+
+
+# --- input files ----------------------------------------------------------------------------
+
+def input_file(path: str, base, err, field) -> tuple[Path, str]:
+    """Resolve ``path`` (as written in the study) against the study file's folder ``base``; it
+    must be a regular readable file (a FIFO or device is refused without opening it).  Returns
+    the resolved path and the SHA-256 of its contents."""
+    import os
+    import stat
+
+    p = Path(path).expanduser()
+    if not p.is_absolute() and base is not None:
+        p = Path(base) / p
+    try:
+        st = os.stat(p)
+    except OSError as exc:
+        err(field, f"cannot read {path!r} ({p}): {exc.strerror}")
+    if not stat.S_ISREG(st.st_mode):
+        err(field, f"{path!r} ({p}) is not a regular file")
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+    except OSError as exc:
+        err(field, f"cannot read {path!r} ({p}): {exc.strerror}")
+    return p, digest
+
+
+# --- resolution: presets and defaults ------------------------------------------------------
+
+def resolve_vehicle(spec: dict, err, field="vehicle", base=None) -> dict:
+    spec = dict(spec)
+    if "preset" in spec:
+        name = spec.pop("preset")
+        if name not in presets.VEHICLE_PRESETS:
+            close = difflib.get_close_matches(str(name), list(presets.VEHICLE_PRESETS), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            err(f"{field}.preset", f"unknown vehicle preset {name!r}{hint}")
+        car = presets.VEHICLE_PRESETS[name]
+        base = {"kind": "freight-car", **{k: getattr(car, k) for k in FREIGHT_KEYS}}
+        if spec.get("kind", "freight-car") != "freight-car":
+            err(f"{field}.kind", "a preset is a freight car; drop 'kind' or the preset")
+        spec.pop("kind", None)
+        base.update(spec)
+        spec = base
+    kind = spec.get("kind", "freight-car")
+    if kind not in VEHICLE_KINDS:
+        close = difflib.get_close_matches(str(kind), VEHICLE_KINDS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err(f"{field}.kind", f"unknown vehicle kind {kind!r}{hint}")
+    spec["kind"] = kind
+    allowed = {"freight-car": set(FREIGHT_KEYS) | {"kind", "count", "service"},
+               "moving-force": {"kind", "axles", "count"},
+               "train": {"kind", "cars", "spacing", "count"},
+               "hslm-a": {"kind", "train"},
+               "csv": {"kind", "path"}}[kind]
+    for k in spec:
+        if k not in allowed:
+            unknown_key(k, allowed, err, f"{field}.{k}")
+    if kind == "freight-car":
+        missing = [k for k in FREIGHT_KEYS if k not in spec]
+        if missing:
+            err(f"{field}.{missing[0]}", "missing (give all of mc, Jc, kv, cv, mt, Jt, mw, L1, L2, Lt or a preset)")
+    elif kind == "moving-force":
+        axles = spec.get("axles")
+        if not isinstance(axles, list) or not axles:
+            err(f"{field}.axles", "expected a non-empty list of {offset, load}")
+        for i, a in enumerate(axles):
+            if not isinstance(a, dict) or set(a) != {"offset", "load"} or not all(map(is_number, a.values())):
+                err(f"{field}.axles[{i}]", "expected {offset: number, load: number}")
+    elif kind == "train":
+        if "cars" not in spec and "count" in spec:  # K of the paper's cars by default
+            spec["cars"] = [{"preset": "lou-zeng-2007", "count": spec["count"]}]
+        spec.pop("count", None)
+        cars = spec.get("cars")
+        if not isinstance(cars, list) or not cars:
+            err(f"{field}.cars", "expected a non-empty list of vehicles")
+        out = []
+        for i, c in enumerate(cars):
+            if not isinstance(c, dict):
+                err(f"{field}.cars[{i}]", "expected a vehicle mapping")
+            c = dict(c)
+            count = c.pop("count", 1)
+            if not (is_number(count) and float(count).is_integer() and count >= 1):
+                err(f"{field}.cars[{i}].count", f"expected a positive integer, got {count!r}")
+            resolved = resolve_vehicle(c, err, f"{field}.cars[{i}]", base)
+            if resolved["kind"] == "train":
+                err(f"{field}.cars[{i}].kind", "a train cannot contain a train")
+            out.extend([resolved] * int(count))
+        spec["cars"] = out
+        if "spacing" not in spec:
+            err(f"{field}.spacing", "missing (gap from one vehicle's last axle to the next one's first) [m]")
+    if kind == "freight-car" and spec.get("service", "freight") not in SERVICES:
+        err(f"{field}.service", f"expected one of {', '.join(SERVICES)}, got {spec['service']!r}")
+    elif kind == "hslm-a":
+        if not isinstance(spec.get("train"), str):
+            err(f"{field}.train", "expected the train name A1..A10")
+    elif kind == "csv":
+        if not isinstance(spec.get("path"), str):
+            err(f"{field}.path", "expected the path of a CSV of axle offsets and loads")
+        # the path stays as written (ids do not depend on where the checkout lives); the
+        # contents enter the run id through their hash
+        spec["sha256"] = input_file(spec["path"], base, err, f"{field}.path")[1]
+    return spec
+
+
+def resolve_bridge(spec: dict, err) -> dict:
+    spec = dict(spec)
+    user_ratio = "damping_ratio" in spec
+    if "preset" in spec:
+        name = spec.pop("preset")
+        if name not in presets.BRIDGE_PRESETS:
+            close = difflib.get_close_matches(str(name), list(presets.BRIDGE_PRESETS), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            err("bridge.preset", f"unknown bridge preset {name!r}{hint}")
+        b = presets.BRIDGE_PRESETS[name]
+        base = {"span": b.span, "E": b.E, "I": b.I, "mass": b.mass, "damping_ratio": b.damping_ratio}
+        base.update(spec)
+        spec = base
+    for k in ("span", "E", "I", "mass"):
+        if k not in spec:
+            err(f"bridge.{k}", "missing")
+    if "damping" in spec:
+        from ..design import DAMPING_TABLE_6_6, additional_damping, damping_ratio_table_6_6
+
+        if spec["damping"] != "en1991-table-6.6":
+            err("bridge.damping", f"the only damping rule is 'en1991-table-6.6', got {spec['damping']!r}")
+        if user_ratio:
+            err("bridge.damping_ratio", "give either damping_ratio or damping: en1991-table-6.6")
+        kind = spec.get("type")
+        if kind not in DAMPING_TABLE_6_6:
+            close = difflib.get_close_matches(str(kind), list(DAMPING_TABLE_6_6), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            err("bridge.type", f"expected one of {', '.join(DAMPING_TABLE_6_6)}, got {kind!r}{hint}")
+        if not (is_number(spec["span"]) and spec["span"] > 0):
+            err("bridge.span", f"must be positive, got {spec['span']!r}")
+        z = damping_ratio_table_6_6(spec["span"], kind)
+        if spec.get("additional_damping"):
+            z += additional_damping(spec["span"])
+        spec["damping_ratio"] = z
+    elif "type" in spec or "additional_damping" in spec:
+        err("bridge.type", "needs damping: en1991-table-6.6")
+    if spec.get("track", "ballasted") not in ("ballasted", "direct-fastened"):
+        err("bridge.track", f"expected ballasted or direct-fastened, got {spec['track']!r}")
+    spec.setdefault("track", "ballasted")
+    spec.setdefault("damping_ratio", 0.0)
+    spec.setdefault("damping_constant", 0.0)
+    # a design-code damping ratio is a modal one; the paper's Rayleigh fit stays the default otherwise
+    spec.setdefault("damping_model", "modal" if "damping" in spec else "rayleigh")
+    if spec["damping_model"] not in DAMPING_MODELS:
+        close = difflib.get_close_matches(str(spec["damping_model"]), DAMPING_MODELS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err("bridge.damping_model", f"expected one of {', '.join(DAMPING_MODELS)}, got "
+                                    f"{spec['damping_model']!r}{hint}")
+    sections = spec.setdefault("sections", None)
+    if sections is not None and (sections < 1 or int(sections) % 2 == 0):
+        err("bridge.sections", f"must be an odd number >= 1 (the midspan is one of them), got {sections!r}")
+    return spec
+
+
+def resolve_irregularity(raw_irr, span, err, base=None) -> dict:
+    irr = dict(raw_irr if raw_irr is not None else {"kind": "smooth"})
+    kind = irr.setdefault("kind", "smooth")
+    if kind not in IRREGULARITY_KINDS:
+        close = difflib.get_close_matches(str(kind), IRREGULARITY_KINDS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err("irregularity.kind", f"unknown irregularity kind {kind!r}{hint}")
+    allowed = {"smooth": {"kind"}, "cosine-dip": {"kind", "depth", "length", "position"},
+               "random": {"kind", "spectrum", "class", "band", "components", "seed"},
+               "profile-csv": {"kind", "path"}}[kind]
+    for k in irr:
+        if k not in allowed:
+            unknown_key(k, allowed, err, f"irregularity.{k}")
+    if kind == "cosine-dip":
+        for k in ("depth", "length"):
+            if k not in irr:
+                err(f"irregularity.{k}", "missing")
+        irr.setdefault("position", span / 2)
+    if kind == "random":
+        from .randomtrack import resolve_random
+
+        irr = resolve_random(irr, err)
+    if kind == "profile-csv":
+        if not isinstance(irr.get("path"), str):
+            err("irregularity.path", "expected the path of a CSV of x and r")
+        irr["sha256"] = input_file(irr["path"], base, err, "irregularity.path")[1]
+    return irr
+
+
+def resolve_solver(raw_solver, err) -> dict:
+    solver = {"method": "wilson-theta", "dt": 0.005, "modes": 1, "theta": 1.4, "beta": 0.25,
+              "gamma": 0.5, "tail": None}
+    solver.update(raw_solver or {})
+    if solver["tail"] == "auto":  # None: TAIL_PERIODS periods of the first bridge mode
+        solver["tail"] = None
+    if solver["method"] not in ("wilson-theta", "newmark"):
+        close = difflib.get_close_matches(str(solver["method"]), ["wilson-theta", "newmark"], n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        err("solver.method", f"unknown method {solver['method']!r}{hint}")
+    solver["modes"] = int(solver["modes"])
+    return solver
+
+
+SECTIONS = ("vehicle", "bridge", "irregularity", "solver")
+
+
+def resolve_section(name, raw: dict, err, span=None, base=None):
+    if name == "vehicle":
+        return resolve_vehicle(raw["vehicle"], err, base=base)
+    if name == "bridge":
+        return resolve_bridge(raw["bridge"], err)
+    if name == "irregularity":
+        return resolve_irregularity(raw.get("irregularity"), span, err, base)
+    return resolve_solver(raw.get("solver"), err)
+
+
+def resolve_case(raw: dict, err, base=None) -> dict:
+    """A fully resolved case (presets expanded, defaults filled): what is hashed and run."""
+    for k in ("vehicle", "bridge", "speed"):
+        if k not in raw:
+            err(k, "missing")
+    case = {"vehicle": resolve_section("vehicle", raw, err, base=base),
+            "bridge": resolve_section("bridge", raw, err),
+            "speed": raw["speed"], "acceleration": raw.get("acceleration", 0.0),
+            "gravity": raw.get("gravity", 9.81),
+            # None: the default approach (vbi_study.simulation.default_approach)
+            "approach": None if raw.get("approach", "auto") == "auto" else raw["approach"]}
+    case["irregularity"] = resolve_section("irregularity", raw, err, case["bridge"]["span"], base)
+    case["solver"] = resolve_section("solver", raw, err)
+    return case
