@@ -13,6 +13,9 @@ import difflib
 import re
 
 from ..metrics import HISTORY_INFO, METRIC_INFO
+from ..simulation import SolverSettings
+from ..track import RandomProfile
+from ..vehicles import GRAVITY
 
 #: ``{dotted study key: (type, unit, default, meaning)}``; the types are those of
 #: ``study.SCHEMA`` (a test fails when the two differ).  ``—`` as default: required or none.
@@ -74,19 +77,19 @@ PARAMETERS = {
     "irregularity.spectrum": ("string", "", "required (random)", "`fra`, `german-low` or `german-high`"),
     "irregularity.class": ("integer", "", "required (fra)", "FRA track class 1 … 6"),
     "irregularity.band": ("list", "m", "the spectrum's range", "[shortest, longest] wavelength"),
-    "irregularity.components": ("integer", "", "2000", "harmonic components of the random profile"),
+    "irregularity.components": ("integer", "", str(RandomProfile.components), "harmonic components of the random profile"),
     "irregularity.seed": ("integer", "", "0", "random seed (the first of `seeds` profiles)"),
     "irregularity.path": ("string", "", "required (profile-csv)", "profile-csv: file with columns `x` [m] "
                                                                   "and `r` [m] (r downward positive)"),
-    "solver.method": ("string", "", "wilson-theta", "`wilson-theta` or `newmark`"),
-    "solver.theta": ("number", "-", "1.4", "Wilson θ"),
-    "solver.beta": ("number", "-", "0.25", "Newmark β"),
-    "solver.gamma": ("number", "-", "0.5", "Newmark γ"),
-    "solver.dt": ("number", "s", "0.005", "time step (the paper's); printed when not given"),
-    "solver.modes": ("integer", "", "1", "beam modes n; printed when not given"),
+    "solver.method": ("string", "", SolverSettings.method, "`wilson-theta` or `newmark`"),
+    "solver.theta": ("number", "-", f"{SolverSettings.theta:g}", "Wilson θ"),
+    "solver.beta": ("number", "-", f"{SolverSettings.beta:g}", "Newmark β"),
+    "solver.gamma": ("number", "-", f"{SolverSettings.gamma:g}", "Newmark γ"),
+    "solver.dt": ("number", "s", f"{SolverSettings.dt:g}", "time step (the paper's); printed when not given"),
+    "solver.modes": ("integer", "", str(SolverSettings.modes), "beam modes n; printed when not given"),
     "solver.tail": ("number-or-auto", "s", "auto", "free-vibration time after the last axle leaves, covered "
                                                    "by the deck_* peaks; `auto`: 3 periods of the first mode"),
-    "gravity": ("number", "m/s2", "9.81", "gravitational acceleration"),
+    "gravity": ("number", "m/s2", f"{GRAVITY:g}", "gravitational acceleration"),
     "histories": ("bool", "", "false", "store time histories (`histories.parquet`)"),
     "seeds": ("integer", "", "1", "random profiles per grid point (Monte Carlo; needs `irregularity.kind: random`)"),
     "grid": ("grid", "", "—", "dotted keys → list, `{linspace: [a, b, n]}` or `{start, stop, step}`; "

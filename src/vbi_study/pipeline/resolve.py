@@ -10,6 +10,8 @@ from pathlib import Path
 
 from .. import presets
 from ..bridge import DAMPING_MODELS
+from ..simulation import METHODS
+from ..vehicles import GRAVITY
 from .schema import FREIGHT_KEYS, IRREGULARITY_KINDS, SERVICES, VEHICLE_KINDS, is_number, unknown_key
 
 
@@ -209,14 +211,30 @@ def resolve_irregularity(raw_irr, span, err, base=None) -> dict:
     return irr
 
 
+#: the solver keys of a study, defaulted as :class:`~vbi_study.simulation.SolverSettings` defaults
+#: them, except ``tail``: a study's default is the automatic tail (None: ``TAIL_PERIODS``
+#: periods of the first bridge mode), so that its deck metrics include the free vibration
+SOLVER_KEYS = ("method", "dt", "modes", "theta", "beta", "gamma", "tail")
+
+
+def solver_defaults() -> dict:
+    """The default of every solver key of a study (taken from the dataclass)."""
+    from dataclasses import fields
+
+    from ..simulation import SolverSettings
+
+    out = {f.name: f.default for f in fields(SolverSettings) if f.name in SOLVER_KEYS}
+    out["tail"] = None
+    return out
+
+
 def resolve_solver(raw_solver, err) -> dict:
-    solver = {"method": "wilson-theta", "dt": 0.005, "modes": 1, "theta": 1.4, "beta": 0.25,
-              "gamma": 0.5, "tail": None}
+    solver = solver_defaults()
     solver.update(raw_solver or {})
     if solver["tail"] == "auto":  # None: TAIL_PERIODS periods of the first bridge mode
         solver["tail"] = None
-    if solver["method"] not in ("wilson-theta", "newmark"):
-        close = difflib.get_close_matches(str(solver["method"]), ["wilson-theta", "newmark"], n=1)
+    if solver["method"] not in METHODS:
+        close = difflib.get_close_matches(str(solver["method"]), METHODS, n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         err("solver.method", f"unknown method {solver['method']!r}{hint}")
     solver["modes"] = int(solver["modes"])
@@ -244,7 +262,7 @@ def resolve_case(raw: dict, err, base=None) -> dict:
     case = {"vehicle": resolve_section("vehicle", raw, err, base=base),
             "bridge": resolve_section("bridge", raw, err),
             "speed": raw["speed"], "acceleration": raw.get("acceleration", 0.0),
-            "gravity": raw.get("gravity", 9.81),
+            "gravity": raw.get("gravity", GRAVITY),
             # None: the default approach (vbi_study.simulation.default_approach)
             "approach": None if raw.get("approach", "auto") == "auto" else raw["approach"]}
     case["irregularity"] = resolve_section("irregularity", raw, err, case["bridge"]["span"], base)
