@@ -1,0 +1,105 @@
+"""The worker's batch path (closed-form planning of constant-speed runs, sections flattened once,
+results as columns) gives what the one-by-one path gives for the same runs, and a result that
+cannot be physics is stored failed, never ok."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vbi_study.pipeline.columns import column_name
+from vbi_study.pipeline.study import load_study
+from vbi_study.pipeline.summary import rows_table, summary_table
+from vbi_study.pipeline.worker import NON_FINITE, as_rows, run_batch, run_one
+from vbi_study.response import ALL_METRICS
+
+STUDY = """name: worker
+vehicle: {preset: lou-zeng-2007}
+bridge: {preset: lou-zeng-2007}
+speed: 27.78
+irregularity: {kind: cosine-dip, depth: 1.0e-3, length: 3.0, position: 10.0}
+solver: {method: wilson-theta, theta: 1.4, dt: 0.005, modes: 3}
+grid:
+  speed: [12.0, 27.78, 61.5]
+  irregularity: [{kind: smooth}, {kind: cosine-dip, depth: 1.0e-3, length: 3.0, position: 10.0},
+                 {kind: cosine-dip, depth: 2.0e-3, length: 1.0, position: 0.3},
+                 {kind: random, spectrum: fra, class: 4, components: 200, seed: 3}]
+  acceleration: [0.0, 0.8]
+  solver.dt: [0.005, 0.002]
+"""
+
+
+def items_of(text, tmp_path):
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    st = load_study(p)
+    return st, [(rid, case, {column_name(k): v for k, v in gv.items()}) for rid, gv, case in st.cases()]
+
+
+def test_batch_path_equals_one_by_one(tmp_path):
+    """48 runs: smooth, dips on and partly before the span, random track; constant speed and
+    accelerating; two time steps.  Every metric within 1e-9 relative (observed: equal or ~1e-12,
+    the kernel's reassociation), steps and warnings equal, the same columns and types."""
+    st, items = items_of(STUDY, tmp_path)
+    part = run_batch(items, False)
+    assert not part.rows and len(part) == len(items)  # every run took the batch kernel
+    fast = {r["run_id"]: r for r, _ in as_rows(part)}
+    worst = 0.0
+    slow_rows = []
+    for rid, case, gcols in items:
+        row, _ = run_one(rid, case, False)
+        slow_rows.append(row | {k: v for k, v in fast[rid].items() if k not in row})
+        f = fast[rid]
+        assert f["status"] == row["status"] == "ok"
+        assert f["n_steps"] == row["n_steps"]
+        assert f["warnings"] == row["warnings"], rid
+        assert f["contact_loss"] == row["contact_loss"]
+        for m in ALL_METRICS:
+            a, b = f[m], row[m]
+            if math.isnan(b):
+                assert math.isnan(a), (rid, m)
+            else:
+                worst = max(worst, abs(a - b) / max(abs(b), 1e-300))
+    assert worst <= 1e-9, worst
+    columns = sorted(set(fast[items[0][0]]) - {"run_id"})
+    t_fast, _ = summary_table(part, columns)
+    t_slow = rows_table(slow_rows, columns)
+    assert t_fast.schema.names == t_slow.schema.names
+    assert [f.type for f in t_fast.schema] == [f.type for f in t_slow.schema]
+
+
+def test_sections_shared_by_runs_are_flattened_into_every_row(tmp_path):
+    st, items = items_of(STUDY, tmp_path)
+    part = run_batch(items, False)
+    cols = part.columns
+    for i, (rid, case, gcols) in enumerate(items):
+        j = cols["run_id"].index(rid)
+        assert cols["speed"][j] == case["speed"]
+        assert cols["solver_dt"][j] == case["solver"]["dt"]
+        assert cols["irregularity_kind"][j] == case["irregularity"]["kind"]
+        assert cols["bridge_span"][j] == case["bridge"]["span"]
+
+
+UNSTABLE = """name: unstable
+vehicle: {preset: lou-zeng-2007}
+bridge: {preset: lou-zeng-2007}
+speed: 27.78
+solver: {method: wilson-theta, theta: 1.4, dt: 0.005, modes: 15}
+"""
+
+
+@pytest.mark.parametrize("histories", [False, True])
+def test_a_result_that_overflows_is_stored_failed(tmp_path, histories):
+    """Newmark with beta = 1e-6 (nearly explicit: stable only for omega dt < 2, while mode 15 of
+    the paper bridge has omega dt = 50 at dt = 5 ms) overflows to NaN.  The loader refuses such a
+    beta; the worker is handed the case directly, as a library caller could."""
+    st, items = items_of(UNSTABLE, tmp_path)
+    rid, case, gcols = items[0]
+    bad = dict(case, solver=dict(case["solver"], method="newmark", beta=1e-6))
+    good = dict(case)
+    part = run_batch([("bad", bad, gcols), ("good", good, gcols)], histories)
+    rows = {r["run_id"]: r for r, _ in as_rows(part)}
+    assert rows["bad"]["status"] == "failed" and rows["bad"]["error"] == NON_FINITE
+    assert all(math.isnan(rows["bad"][m]) for m in ALL_METRICS)
+    assert rows["good"]["status"] == "ok"
+    assert np.isfinite([rows["good"][m] for m in ("bridge_mid_disp_max", "deck_acc_max")]).all()
