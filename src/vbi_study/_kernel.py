@@ -686,7 +686,18 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                                 peaks[ir, P_DECK_ACC] = abs(da[isec])
                                 peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
         k += 1
+    last = nsteps if record else nsteps & 1  # the row of the final state
     for ir in range(NR):
+        # a state that overflowed stays NaN; the running maxima skip NaN, so they would keep the
+        # last finite (absurd) values: the whole run is NaN instead
+        blown = False
+        for i in range(N):
+            if not (np.isfinite(U[ir, last, i]) and np.isfinite(V[ir, last, i]) and np.isfinite(Acc[ir, last, i])):
+                blown = True
+        if blown:
+            for i in range(N_PEAKS):
+                peaks[ir, i] = np.nan
+            continue
         for i in range(N_PEAKS):
             if peaks[ir, i] == -np.inf:  # never in its window, or not computed
                 peaks[ir, i] = np.nan
