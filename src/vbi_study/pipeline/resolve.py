@@ -25,10 +25,10 @@ def set_path(data: dict, path: str, value):
 
 # --- input files ----------------------------------------------------------------------------
 
-def input_file(path: str, base, err, field) -> tuple[Path, str]:
-    """Resolve ``path`` (as written in the study) against the study file's folder ``base``; it
-    must be a regular readable file (a FIFO or device is refused without opening it).  Returns
-    the resolved path and the SHA-256 of its contents."""
+def regular_file(path: str, base, err, field):
+    """``(resolved path, os.stat)`` of an input file: ``path`` (as written in the study) against
+    the study file's folder ``base``; a missing file, or one that is not regular (a FIFO or a
+    device is refused without opening it), is a study error on ``field``."""
     import os
     import stat
 
@@ -40,7 +40,15 @@ def input_file(path: str, base, err, field) -> tuple[Path, str]:
     except OSError as exc:
         err(field, f"cannot read {path!r} ({p}): {exc.strerror}")
     if not stat.S_ISREG(st.st_mode):
-        err(field, f"{path!r} ({p}) is not a regular file")
+        err(field, f"{path!r} ({p}) is not a regular file (a FIFO or device is refused unopened)")
+    return p, st
+
+
+def input_file(path: str, base, err, field) -> tuple[Path, str]:
+    """The resolved path of an input file (:func:`regular_file`) and the SHA-256 of its contents."""
+    import os
+
+    p, _ = regular_file(path, base, err, field)
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
         with os.fdopen(fd, "rb") as f:

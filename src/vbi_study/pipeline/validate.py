@@ -16,15 +16,13 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
-import stat
 from pathlib import Path
 
 import numpy as np
 
 from .._validate import InputError
 from .limits import DEFAULT, Limits, exceeded
-from .resolve import resolve_case, set_path
+from .resolve import regular_file, resolve_case, set_path
 from .schema import NAME_RE, SCHEMA, StudyError, check_mapping, check_type, schema_at
 
 #: Axes with at most this many values have every distinct value built; longer ones their extremes.
@@ -253,15 +251,7 @@ def check_input_file(path, base, err, field, limits: Limits, max_rows=None):
     at most that many data rows (counted in its bytes)."""
     if not isinstance(path, str):
         return
-    p = Path(path).expanduser()
-    if not p.is_absolute() and base is not None:
-        p = Path(base) / p
-    try:
-        st = os.stat(p)
-    except OSError as exc:
-        err(field, f"cannot read {path!r} ({p}): {exc.strerror}")
-    if not stat.S_ISREG(st.st_mode):
-        err(field, f"{path!r} ({p}) is not a regular file (a FIFO or device is refused unopened)")
+    p, st = regular_file(path, base, err, field)
     if st.st_size > limits.input_bytes:
         err(field, exceeded(limits, "input_bytes", st.st_size, "bytes", f" in {path!r}"))
     if max_rows is not None:
