@@ -181,7 +181,7 @@ def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, o
     kmax = na + 2 * ncar
     nsec = sec_x.shape[0]
     work = np.zeros(n * (2 * kmax + n + 3 + 2 * max(nd, 1) + 2 * na) + kmax * (kmax + 1)
-                    + 4 * N + 11 * na + 12 * max(ncar, 1) + (n + 2) * nsec)
+                    + 4 * N + 11 * na + 16 * max(ncar, 1) + (n + 2) * nsec + 2 * n)
     ipiv = np.zeros(max(n, kmax), dtype=np.int64)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
@@ -239,15 +239,22 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
     r2 = work[o:o + na]; o += na
     so = work[o:o + na]; o += na
     co = work[o:o + na]; o += na
-    Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
+    Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)  # Dl or Dm
     Dl = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
     nsec = sec_x.shape[0]
     phiT = work[o:o + n * nsec].reshape((n, nsec)); o += n * nsec  # sections contiguous per mode
     dy = work[o:o + nsec]; o += nsec
     da = work[o:o + nsec]; o += nsec
+    Dm = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
+    pmx = work[o:o + n]; o += n  # largest |mode shape| of each mode over the sections
+    kw2 = work[o:o + n]; o += n
+    for j in range(n):
+        pmx[j] = 0.0
+        kw2[j] = kw[j] * kw[j]
     for isec in range(nsec):
         for j in range(n):
             phiT[j, isec] = sec_phi[isec, j]
+            pmx[j] = max(pmx[j], abs(sec_phi[isec, j]))
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
@@ -300,6 +307,16 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
         Dl[c, 1] = -d01 / det
         Dl[c, 2] = -d10 / det
         Dl[c, 3] = d00 / det
+        # the cars' 2x2 inverses are constant: Dl at every step, Dm (mass only) at the initial state
+        d00 = 0.0 * Kv2[c, 0, 0] + 1.0 * Mv2[c, 0, 0] + 0.0 * Cv2[c, 0, 0]
+        d01 = 0.0 * Kv2[c, 0, 1] + 1.0 * Mv2[c, 0, 1] + 0.0 * Cv2[c, 0, 1]
+        d10 = 0.0 * Kv2[c, 1, 0] + 1.0 * Mv2[c, 1, 0] + 0.0 * Cv2[c, 1, 0]
+        d11 = 0.0 * Kv2[c, 1, 1] + 1.0 * Mv2[c, 1, 1] + 0.0 * Cv2[c, 1, 1]
+        det = d00 * d11 - d01 * d10
+        Dm[c, 0] = d11 / det
+        Dm[c, 1] = -d01 / det
+        Dm[c, 2] = -d10 / det
+        Dm[c, 3] = d00 / det
 
     k = -1  # step index; -1 is the initial state
     while k < nsteps:
@@ -447,17 +464,9 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                                 Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
                                 Bm[j, d + i] -= phi[a, j] * g
                 # static condensation of each car's 2x2 block: modal block -= Bm Di Bv
+                Di = Dm if k < 0 else Dl  # (ck K + cm M + cc C)^-1 of each car, precomputed
                 for c in range(ncar):
                     d = cdof[c]
-                    d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
-                    d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
-                    d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
-                    d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
-                    det = d00 * d11 - d01 * d10
-                    Di[c, 0] = d11 / det
-                    Di[c, 1] = -d01 / det
-                    Di[c, 2] = -d10 / det
-                    Di[c, 3] = d00 / det
                     if acar[c]:
                         for j in range(n):
                             b0 = Bv[d, j]
@@ -669,22 +678,50 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                                 peaks[ir, P_MID_ACC] = abs(ya)
                             if mo > peaks[ir, P_MID_MOMENT]:
                                 peaks[ir, P_MID_MOMENT] = mo
-                        # every section at once, mode by mode (the same sum order per section)
-                        for isec in range(nsec):
-                            dy[isec] = 0.0
-                            da[isec] = 0.0
+                        # deck sections.  |y(x)| <= sum_j |A_j| max|phi_j| bounds every section
+                        # (rounding included, with room to spare): a level whose bound stays below
+                        # the peak so far cannot raise it and is skipped.
+                        pd = peaks[ir, P_DECK_DISP]
+                        pa = peaks[ir, P_DECK_ACC]
+                        bd = 0.0
+                        ba = 0.0
                         for j in range(n):
-                            uj = U[ir, i1, nd + j]
-                            aj = Acc[ir, i1, nd + j]
+                            bd += abs(U[ir, i1, nd + j]) * pmx[j]
+                            ba += abs(Acc[ir, i1, nd + j]) * pmx[j]
+                        need_d = not (bd * (1.0 + 1e-9) < pd)
+                        need_a = not (ba * (1.0 + 1e-9) < pa)
+                        # every section at once, mode by mode (the same sum order per section),
+                        # then branch-free maxima in scalars; the section of the acceleration peak
+                        # (its first occurrence) only when that peak rises
+                        if need_d:
                             for isec in range(nsec):
-                                dy[isec] += uj * phiT[j, isec]
-                                da[isec] += aj * phiT[j, isec]
-                        for isec in range(nsec):
-                            if dy[isec] > peaks[ir, P_DECK_DISP]:
-                                peaks[ir, P_DECK_DISP] = dy[isec]
-                            if abs(da[isec]) > peaks[ir, P_DECK_ACC]:
-                                peaks[ir, P_DECK_ACC] = abs(da[isec])
-                                peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
+                                dy[isec] = 0.0
+                            for j in range(n):
+                                uj = U[ir, i1, nd + j]
+                                for isec in range(nsec):
+                                    dy[isec] += uj * phiT[j, isec]
+                            md = pd
+                            for isec in range(nsec):
+                                yv = dy[isec]
+                                md = yv if yv > md else md
+                            peaks[ir, P_DECK_DISP] = md
+                        if need_a:
+                            for isec in range(nsec):
+                                da[isec] = 0.0
+                            for j in range(n):
+                                aj = Acc[ir, i1, nd + j]
+                                for isec in range(nsec):
+                                    da[isec] += aj * phiT[j, isec]
+                            ma = pa
+                            for isec in range(nsec):
+                                av = abs(da[isec])
+                                ma = av if av > ma else ma
+                            if ma > pa:
+                                for isec in range(nsec):
+                                    if abs(da[isec]) == ma:
+                                        peaks[ir, P_DECK_ACC] = ma
+                                        peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
+                                        break
         k += 1
     for ir in range(NR):
         for i in range(N_PEAKS):
