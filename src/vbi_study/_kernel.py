@@ -112,23 +112,27 @@ def _surface(kind, par, rr, row, tab, base, tlen, offs, s, lo, hi, full, pidx, r
             r[a] = rr[row, 0, a]
             r1[a] = rr[row, 1, a]
             r2[a] = rr[row, 2, a]
+    elif kind == DIP:  # one pass: cos/sin only under the axles inside the dip
+        depth, la, xc = par[0], par[1], par[2]
+        kd = 2.0 * np.pi / la
+        for ia in range(lo, hi):
+            a = ia if full else pidx[ia]
+            xi = s - offs[a] - (xc - 0.5 * la)
+            if 0.0 <= xi <= la:
+                cx = np.cos(kd * xi)
+                r[a] = 0.5 * depth * (1.0 - cx)
+                r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
+                r2[a] = 0.5 * depth * kd * kd * cx
+            else:
+                r[a] = 0.0
+                r1[a] = 0.0
+                r2[a] = 0.0
     else:
         for ia in range(lo, hi):
             a = ia if full else pidx[ia]
             r[a] = 0.0
             r1[a] = 0.0
             r2[a] = 0.0
-        if kind == DIP:
-            depth, la, xc = par[0], par[1], par[2]
-            kd = 2.0 * np.pi / la
-            for ia in range(lo, hi):
-                a = ia if full else pidx[ia]
-                xi = s - offs[a] - (xc - 0.5 * la)
-                if 0.0 <= xi <= la:
-                    cx = np.cos(kd * xi)
-                    r[a] = 0.5 * depth * (1.0 - cx)
-                    r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
-                    r2[a] = 0.5 * depth * kd * kd * cx
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
@@ -398,8 +402,18 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
             # ---- axle positions, mode shapes (angle addition from one sin/cos pair) --------
             s = v0 * te + 0.5 * acc * te * te
             v = v0 + acc * te
-            ss = np.sin(kw[0] * s)
-            cs = np.cos(kw[0] * s)
+            on = False  # some axle of lo..hi on the span (else no sine/cosine is needed)
+            for ia in range(lo, hi):
+                a = ia if full else pidx[ia]
+                xa = s - offs[a]
+                if 0.0 <= xa <= L:
+                    on = True
+            if on:
+                ss = np.sin(kw[0] * s)
+                cs = np.cos(kw[0] * s)
+            else:
+                ss = 0.0
+                cs = 1.0
             for ia in range(lo, hi):
                 a = ia if full else pidx[ia]
                 xa = s - offs[a]
@@ -608,33 +622,38 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         _advance(method, x, U, V, Acc, ir, i0, i1, N, dt, u1, u2, u3, a0, a2, a3, gamma)
                 if k < 0 or level == levels - 1:
                     # ---- contact forces P - Mw w'' - Ks w - Cs w' + KG qv + CG qv' ------------
-                    for ib in range(lo, hi):
-                        b = ib if full else pidx[ib]
-                        s0 = r[b]
-                        s1 = v * r1[b]
-                        s2 = v * v * r2[b] + acc * r1[b]
-                        if act[b]:
-                            for j in range(n):
-                                Aj = U[ir, i1, nd + j]
-                                Ad = V[ir, i1, nd + j]
-                                s0 += phi[b, j] * Aj
-                                s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
-                                s2 += phi[b, j] * Acc[ir, i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
-                                    + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
-                        w0[b] = s0
-                        w1[b] = s1
-                        w2[b] = s2
-                    for ia in range(na if full else (1 if ncar > 0 else 0)):
-                        a = ia if full else a1
-                        f = P[a]
-                        for kk in range(pptr[a], pptr[a + 1]):
-                            b = pidx[kk]
-                            f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
-                        d = adof[a]
-                        if d >= 0:
-                            f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
-                                  + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
-                        Q[ir, i1, a] = f
+                    # (peaks only need those of the wheelsets on the span: with ring buffers the
+                    # others are not computed)
+                    if on or record:
+                        for ib in range(lo, hi):
+                            b = ib if full else pidx[ib]
+                            s0 = r[b]
+                            s1 = v * r1[b]
+                            s2 = v * v * r2[b] + acc * r1[b]
+                            if act[b]:
+                                for j in range(n):
+                                    Aj = U[ir, i1, nd + j]
+                                    Ad = V[ir, i1, nd + j]
+                                    s0 += phi[b, j] * Aj
+                                    s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
+                                    s2 += phi[b, j] * Acc[ir, i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
+                                        + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
+                            w0[b] = s0
+                            w1[b] = s1
+                            w2[b] = s2
+                        for ia in range(na if full else (1 if ncar > 0 else 0)):
+                            a = ia if full else a1
+                            if not (record or act[a]):
+                                continue
+                            f = P[a]
+                            for kk in range(pptr[a], pptr[a + 1]):
+                                b = pidx[kk]
+                                f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
+                            d = adof[a]
+                            if d >= 0:
+                                f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
+                                      + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
+                            Q[ir, i1, a] = f
                     # ---- peaks ----------------------------------------------------------------
                     to = (k + 1 - k_entry) * dt if k >= 0 else t  # output time
                     if ncar > 0:
