@@ -219,9 +219,10 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
     phi = work[o:o + na * n].reshape((na, n)); o += na * n
     dphi = work[o:o + na * n].reshape((na, n)); o += na * n
     Bv = work[o:o + max(nd, 1) * n].reshape((max(nd, 1), n)); o += max(nd, 1) * n
-    Bm = work[o:o + n * max(nd, 1)].reshape((n, max(nd, 1))); o += n * max(nd, 1)
-    Pf = work[o:o + n * kmax].reshape((n, kmax)); o += n * kmax
-    Qf = work[o:o + n * kmax].reshape((n, kmax)); o += n * kmax
+    # stored by rank-1 term / vehicle DOF (rows of n), so every loop over the modes is contiguous
+    Bm = work[o:o + n * max(nd, 1)].reshape((max(nd, 1), n)); o += n * max(nd, 1)
+    Pf = work[o:o + n * kmax].reshape((kmax, n)); o += n * kmax
+    Qf = work[o:o + n * kmax].reshape((kmax, n)); o += n * kmax
     E = work[o:o + n * n].reshape((n, n)); o += n * n
     S = work[o:o + kmax * kmax].reshape((kmax, kmax)); o += kmax * kmax
     Dg = work[o:o + n]; o += n
@@ -448,8 +449,8 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                     if not act[a]:
                         continue
                     for j in range(n):
-                        Pf[j, kr] = phi[a, j]
-                        Qf[j, kr] = 0.0
+                        Pf[kr, j] = phi[a, j]
+                        Qf[kr, j] = 0.0
                     for kk in range(pptr[a], pptr[a + 1]):
                         b = pidx[kk]
                         if not act[b]:
@@ -459,7 +460,7 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         c1_ = 2.0 * cc * v * m + ck * (v * Cs[a, b] + acc * m)
                         c2 = ck * v * v * m
                         for j in range(n):
-                            Qf[j, kr] += (c0 - c2 * kw[j] * kw[j]) * phi[b, j] + c1_ * dphi[b, j]
+                            Qf[kr, j] += (c0 - c2 * kw[j] * kw[j]) * phi[b, j] + c1_ * dphi[b, j]
                     kr += 1
                     d = adof[a]
                     if d >= 0:
@@ -469,14 +470,14 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                             for j in range(n):
                                 Bv[d, j] = 0.0
                                 Bv[d + 1, j] = 0.0
-                                Bm[j, d] = 0.0
-                                Bm[j, d + 1] = 0.0
+                                Bm[d, j] = 0.0
+                                Bm[d + 1, j] = 0.0
                         for i in range(2):
                             g = ck * KG2[a, i] + cc * CG2[a, i]
                             h = ck * v * CG2[a, i]
                             for j in range(n):
                                 Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
-                                Bm[j, d + i] -= phi[a, j] * g
+                                Bm[d + i, j] -= phi[a, j] * g
                 # static condensation of each car's 2x2 block: modal block -= Bm Di Bv
                 Di = Dm if k < 0 else Dl  # (ck K + cm M + cc C)^-1 of each car, precomputed
                 for c in range(ncar):
@@ -487,33 +488,34 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                             b1 = Bv[d + 1, j]
                             Bv[d, j] = Di[c, 0] * b0 + Di[c, 1] * b1  # Bv <- Di Bv
                             Bv[d + 1, j] = Di[c, 2] * b0 + Di[c, 3] * b1
-                            Pf[j, kr] = Bm[j, d]
-                            Pf[j, kr + 1] = Bm[j, d + 1]
-                            Qf[j, kr] = -Bv[d, j]
-                            Qf[j, kr + 1] = -Bv[d + 1, j]
+                            Pf[kr, j] = Bm[d, j]
+                            Pf[kr + 1, j] = Bm[d + 1, j]
+                            Qf[kr, j] = -Bv[d, j]
+                            Qf[kr + 1, j] = -Bv[d + 1, j]
                         kr += 2
-                # factorise diag(Dg) + Pf Qf^T once for every run of the group
+                # factorise diag(Dg) + Pf^T Qf once for every run of the group
                 dense = kr >= n
                 if dense:
-                    for i in range(n):
+                    for i in range(n):  # row i of E term by term (the same sum order per entry)
                         for j in range(n):
-                            sacc = 0.0
-                            for l in range(kr):
-                                sacc += Pf[i, l] * Qf[j, l]
-                            E[i, j] = sacc
+                            E[i, j] = 0.0
+                        for l in range(kr):
+                            pli = Pf[l, i]
+                            for j in range(n):
+                                E[i, j] += pli * Qf[l, j]
                         E[i, i] += Dg[i]
                     _lu(E, ipiv, n)
                 else:
                     # Woodbury: (D + P Q^T)^-1 b = D^-1 b - (D^-1 P) S^-1 Q^T D^-1 b,
                     # S = I + Q^T D^-1 P
-                    for j in range(n):
-                        for l in range(kr):
-                            Pf[j, l] /= Dg[j]
+                    for l in range(kr):
+                        for j in range(n):
+                            Pf[l, j] /= Dg[j]
                     for l in range(kr):
                         for m2 in range(kr):
                             sacc = 0.0
                             for j in range(n):
-                                sacc += Qf[j, l] * Pf[j, m2]
+                                sacc += Qf[l, j] * Pf[m2, j]
                             S[l, m2] = sacc
                         S[l, l] += 1.0
                     _lu(S, ipiv, kr)
@@ -583,7 +585,7 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         x[d + 1] = y1
                         if acar[c]:
                             for j in range(n):
-                                Rm[j] -= Bm[j, d] * y0 + Bm[j, d + 1] * y1
+                                Rm[j] -= Bm[d, j] * y0 + Bm[d + 1, j] * y1
                     if dense:
                         _lu_solve(E, ipiv, Rm, n)
                     else:
@@ -592,14 +594,13 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         for l in range(kr):
                             sacc = 0.0
                             for j in range(n):
-                                sacc += Qf[j, l] * Rm[j]
+                                sacc += Qf[l, j] * Rm[j]
                             yk[l] = sacc
                         _lu_solve(S, ipiv, yk, kr)
-                        for j in range(n):
-                            sacc = Rm[j]
-                            for l in range(kr):
-                                sacc -= Pf[j, l] * yk[l]
-                            Rm[j] = sacc
+                        for l in range(kr):  # term by term (the same sum order per mode)
+                            ylk = yk[l]
+                            for j in range(n):
+                                Rm[j] -= Pf[l, j] * ylk
                     for j in range(n):
                         x[nd + j] = Rm[j]
                     for c in range(ncar):
