@@ -85,6 +85,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     tab_len = np.full(len(runs), 2, dtype=np.int64)
     U0, V0, A0 = (np.zeros((len(runs), N)) for _ in range(3))
     tables, table_at = [np.zeros((2, 4))], {}
+    shapes = {}
     rows = 2
     pos = 0
     for g, ((bridge, speed, a, dt, _), members) in enumerate(groups.items()):
@@ -95,7 +96,10 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
         init[g] = p0.init
         car_in[g], car_out[g] = p0.car_in, p0.car_out
         sec_x[g] = p0.sections
-        sec_phi[g] = bridge.mode_shapes(p0.sections, n)
+        skey = (bridge, p0.sections.tobytes())  # the same sections for every run on a bridge
+        if skey not in shapes:
+            shapes[skey] = bridge.mode_shapes(p0.sections, n)
+        sec_phi[g] = shapes[skey]
         for i in members:
             plan = plans[i]
             order[pos] = i
