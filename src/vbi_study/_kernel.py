@@ -112,23 +112,27 @@ def _surface(kind, par, rr, row, tab, base, tlen, offs, s, lo, hi, full, pidx, r
             r[a] = rr[row, 0, a]
             r1[a] = rr[row, 1, a]
             r2[a] = rr[row, 2, a]
+    elif kind == DIP:  # one pass: cos/sin only under the axles inside the dip
+        depth, la, xc = par[0], par[1], par[2]
+        kd = 2.0 * np.pi / la
+        for ia in range(lo, hi):
+            a = ia if full else pidx[ia]
+            xi = s - offs[a] - (xc - 0.5 * la)
+            if 0.0 <= xi <= la:
+                cx = np.cos(kd * xi)
+                r[a] = 0.5 * depth * (1.0 - cx)
+                r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
+                r2[a] = 0.5 * depth * kd * kd * cx
+            else:
+                r[a] = 0.0
+                r1[a] = 0.0
+                r2[a] = 0.0
     else:
         for ia in range(lo, hi):
             a = ia if full else pidx[ia]
             r[a] = 0.0
             r1[a] = 0.0
             r2[a] = 0.0
-        if kind == DIP:
-            depth, la, xc = par[0], par[1], par[2]
-            kd = 2.0 * np.pi / la
-            for ia in range(lo, hi):
-                a = ia if full else pidx[ia]
-                xi = s - offs[a] - (xc - 0.5 * la)
-                if 0.0 <= xi <= la:
-                    cx = np.cos(kd * xi)
-                    r[a] = 0.5 * depth * (1.0 - cx)
-                    r1[a] = 0.5 * depth * kd * np.sin(kd * xi)
-                    r2[a] = 0.5 * depth * kd * kd * cx
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
@@ -181,7 +185,7 @@ def integrate(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, o
     kmax = na + 2 * ncar
     nsec = sec_x.shape[0]
     work = np.zeros(n * (2 * kmax + n + 3 + 2 * max(nd, 1) + 2 * na) + kmax * (kmax + 1)
-                    + 4 * N + 11 * na + 12 * max(ncar, 1) + (n + 2) * nsec)
+                    + 4 * N + 11 * na + 16 * max(ncar, 1) + (n + 2) * nsec + 2 * n)
     ipiv = np.zeros(max(n, kmax), dtype=np.int64)
     act = np.zeros(na, dtype=np.bool_)
     acar = np.zeros(max(ncar, 1), dtype=np.bool_)
@@ -215,9 +219,10 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
     phi = work[o:o + na * n].reshape((na, n)); o += na * n
     dphi = work[o:o + na * n].reshape((na, n)); o += na * n
     Bv = work[o:o + max(nd, 1) * n].reshape((max(nd, 1), n)); o += max(nd, 1) * n
-    Bm = work[o:o + n * max(nd, 1)].reshape((n, max(nd, 1))); o += n * max(nd, 1)
-    Pf = work[o:o + n * kmax].reshape((n, kmax)); o += n * kmax
-    Qf = work[o:o + n * kmax].reshape((n, kmax)); o += n * kmax
+    # stored by rank-1 term / vehicle DOF (rows of n), so every loop over the modes is contiguous
+    Bm = work[o:o + n * max(nd, 1)].reshape((max(nd, 1), n)); o += n * max(nd, 1)
+    Pf = work[o:o + n * kmax].reshape((kmax, n)); o += n * kmax
+    Qf = work[o:o + n * kmax].reshape((kmax, n)); o += n * kmax
     E = work[o:o + n * n].reshape((n, n)); o += n * n
     S = work[o:o + kmax * kmax].reshape((kmax, kmax)); o += kmax * kmax
     Dg = work[o:o + n]; o += n
@@ -239,15 +244,22 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
     r2 = work[o:o + na]; o += na
     so = work[o:o + na]; o += na
     co = work[o:o + na]; o += na
-    Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
+    Di = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)  # Dl or Dm
     Dl = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
     nsec = sec_x.shape[0]
     phiT = work[o:o + n * nsec].reshape((n, nsec)); o += n * nsec  # sections contiguous per mode
     dy = work[o:o + nsec]; o += nsec
     da = work[o:o + nsec]; o += nsec
+    Dm = work[o:o + 4 * max(ncar, 1)].reshape((max(ncar, 1), 4)); o += 4 * max(ncar, 1)
+    pmx = work[o:o + n]; o += n  # largest |mode shape| of each mode over the sections
+    kw2 = work[o:o + n]; o += n
+    for j in range(n):
+        pmx[j] = 0.0
+        kw2[j] = kw[j] * kw[j]
     for isec in range(nsec):
         for j in range(n):
             phiT[j, isec] = sec_phi[isec, j]
+            pmx[j] = max(pmx[j], abs(sec_phi[isec, j]))
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
@@ -300,6 +312,16 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
         Dl[c, 1] = -d01 / det
         Dl[c, 2] = -d10 / det
         Dl[c, 3] = d00 / det
+        # the cars' 2x2 inverses are constant: Dl at every step, Dm (mass only) at the initial state
+        d00 = 0.0 * Kv2[c, 0, 0] + 1.0 * Mv2[c, 0, 0] + 0.0 * Cv2[c, 0, 0]
+        d01 = 0.0 * Kv2[c, 0, 1] + 1.0 * Mv2[c, 0, 1] + 0.0 * Cv2[c, 0, 1]
+        d10 = 0.0 * Kv2[c, 1, 0] + 1.0 * Mv2[c, 1, 0] + 0.0 * Cv2[c, 1, 0]
+        d11 = 0.0 * Kv2[c, 1, 1] + 1.0 * Mv2[c, 1, 1] + 0.0 * Cv2[c, 1, 1]
+        det = d00 * d11 - d01 * d10
+        Dm[c, 0] = d11 / det
+        Dm[c, 1] = -d01 / det
+        Dm[c, 2] = -d10 / det
+        Dm[c, 3] = d00 / det
 
     k = -1  # step index; -1 is the initial state
     while k < nsteps:
@@ -381,8 +403,18 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
             # ---- axle positions, mode shapes (angle addition from one sin/cos pair) --------
             s = v0 * te + 0.5 * acc * te * te
             v = v0 + acc * te
-            ss = np.sin(kw[0] * s)
-            cs = np.cos(kw[0] * s)
+            on = False  # some axle of lo..hi on the span (else no sine/cosine is needed)
+            for ia in range(lo, hi):
+                a = ia if full else pidx[ia]
+                xa = s - offs[a]
+                if 0.0 <= xa <= L:
+                    on = True
+            if on:
+                ss = np.sin(kw[0] * s)
+                cs = np.cos(kw[0] * s)
+            else:
+                ss = 0.0
+                cs = 1.0
             for ia in range(lo, hi):
                 a = ia if full else pidx[ia]
                 xa = s - offs[a]
@@ -417,8 +449,8 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                     if not act[a]:
                         continue
                     for j in range(n):
-                        Pf[j, kr] = phi[a, j]
-                        Qf[j, kr] = 0.0
+                        Pf[kr, j] = phi[a, j]
+                        Qf[kr, j] = 0.0
                     for kk in range(pptr[a], pptr[a + 1]):
                         b = pidx[kk]
                         if not act[b]:
@@ -428,7 +460,7 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         c1_ = 2.0 * cc * v * m + ck * (v * Cs[a, b] + acc * m)
                         c2 = ck * v * v * m
                         for j in range(n):
-                            Qf[j, kr] += (c0 - c2 * kw[j] * kw[j]) * phi[b, j] + c1_ * dphi[b, j]
+                            Qf[kr, j] += (c0 - c2 * kw[j] * kw[j]) * phi[b, j] + c1_ * dphi[b, j]
                     kr += 1
                     d = adof[a]
                     if d >= 0:
@@ -438,59 +470,52 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                             for j in range(n):
                                 Bv[d, j] = 0.0
                                 Bv[d + 1, j] = 0.0
-                                Bm[j, d] = 0.0
-                                Bm[j, d + 1] = 0.0
+                                Bm[d, j] = 0.0
+                                Bm[d + 1, j] = 0.0
                         for i in range(2):
                             g = ck * KG2[a, i] + cc * CG2[a, i]
                             h = ck * v * CG2[a, i]
                             for j in range(n):
                                 Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
-                                Bm[j, d + i] -= phi[a, j] * g
+                                Bm[d + i, j] -= phi[a, j] * g
                 # static condensation of each car's 2x2 block: modal block -= Bm Di Bv
+                Di = Dm if k < 0 else Dl  # (ck K + cm M + cc C)^-1 of each car, precomputed
                 for c in range(ncar):
                     d = cdof[c]
-                    d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
-                    d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
-                    d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
-                    d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
-                    det = d00 * d11 - d01 * d10
-                    Di[c, 0] = d11 / det
-                    Di[c, 1] = -d01 / det
-                    Di[c, 2] = -d10 / det
-                    Di[c, 3] = d00 / det
                     if acar[c]:
                         for j in range(n):
                             b0 = Bv[d, j]
                             b1 = Bv[d + 1, j]
                             Bv[d, j] = Di[c, 0] * b0 + Di[c, 1] * b1  # Bv <- Di Bv
                             Bv[d + 1, j] = Di[c, 2] * b0 + Di[c, 3] * b1
-                            Pf[j, kr] = Bm[j, d]
-                            Pf[j, kr + 1] = Bm[j, d + 1]
-                            Qf[j, kr] = -Bv[d, j]
-                            Qf[j, kr + 1] = -Bv[d + 1, j]
+                            Pf[kr, j] = Bm[d, j]
+                            Pf[kr + 1, j] = Bm[d + 1, j]
+                            Qf[kr, j] = -Bv[d, j]
+                            Qf[kr + 1, j] = -Bv[d + 1, j]
                         kr += 2
-                # factorise diag(Dg) + Pf Qf^T once for every run of the group
+                # factorise diag(Dg) + Pf^T Qf once for every run of the group
                 dense = kr >= n
                 if dense:
-                    for i in range(n):
+                    for i in range(n):  # row i of E term by term (the same sum order per entry)
                         for j in range(n):
-                            sacc = 0.0
-                            for l in range(kr):
-                                sacc += Pf[i, l] * Qf[j, l]
-                            E[i, j] = sacc
+                            E[i, j] = 0.0
+                        for l in range(kr):
+                            pli = Pf[l, i]
+                            for j in range(n):
+                                E[i, j] += pli * Qf[l, j]
                         E[i, i] += Dg[i]
                     _lu(E, ipiv, n)
                 else:
                     # Woodbury: (D + P Q^T)^-1 b = D^-1 b - (D^-1 P) S^-1 Q^T D^-1 b,
                     # S = I + Q^T D^-1 P
-                    for j in range(n):
-                        for l in range(kr):
-                            Pf[j, l] /= Dg[j]
+                    for l in range(kr):
+                        for j in range(n):
+                            Pf[l, j] /= Dg[j]
                     for l in range(kr):
                         for m2 in range(kr):
                             sacc = 0.0
                             for j in range(n):
-                                sacc += Qf[j, l] * Pf[j, m2]
+                                sacc += Qf[l, j] * Pf[m2, j]
                             S[l, m2] = sacc
                         S[l, l] += 1.0
                     _lu(S, ipiv, kr)
@@ -560,7 +585,7 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         x[d + 1] = y1
                         if acar[c]:
                             for j in range(n):
-                                Rm[j] -= Bm[j, d] * y0 + Bm[j, d + 1] * y1
+                                Rm[j] -= Bm[d, j] * y0 + Bm[d + 1, j] * y1
                     if dense:
                         _lu_solve(E, ipiv, Rm, n)
                     else:
@@ -569,14 +594,13 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         for l in range(kr):
                             sacc = 0.0
                             for j in range(n):
-                                sacc += Qf[j, l] * Rm[j]
+                                sacc += Qf[l, j] * Rm[j]
                             yk[l] = sacc
                         _lu_solve(S, ipiv, yk, kr)
-                        for j in range(n):
-                            sacc = Rm[j]
-                            for l in range(kr):
-                                sacc -= Pf[j, l] * yk[l]
-                            Rm[j] = sacc
+                        for l in range(kr):  # term by term (the same sum order per mode)
+                            ylk = yk[l]
+                            for j in range(n):
+                                Rm[j] -= Pf[l, j] * ylk
                     for j in range(n):
                         x[nd + j] = Rm[j]
                     for c in range(ncar):
@@ -599,33 +623,38 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                         _advance(method, x, U, V, Acc, ir, i0, i1, N, dt, u1, u2, u3, a0, a2, a3, gamma)
                 if k < 0 or level == levels - 1:
                     # ---- contact forces P - Mw w'' - Ks w - Cs w' + KG qv + CG qv' ------------
-                    for ib in range(lo, hi):
-                        b = ib if full else pidx[ib]
-                        s0 = r[b]
-                        s1 = v * r1[b]
-                        s2 = v * v * r2[b] + acc * r1[b]
-                        if act[b]:
-                            for j in range(n):
-                                Aj = U[ir, i1, nd + j]
-                                Ad = V[ir, i1, nd + j]
-                                s0 += phi[b, j] * Aj
-                                s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
-                                s2 += phi[b, j] * Acc[ir, i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
-                                    + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
-                        w0[b] = s0
-                        w1[b] = s1
-                        w2[b] = s2
-                    for ia in range(na if full else (1 if ncar > 0 else 0)):
-                        a = ia if full else a1
-                        f = P[a]
-                        for kk in range(pptr[a], pptr[a + 1]):
-                            b = pidx[kk]
-                            f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
-                        d = adof[a]
-                        if d >= 0:
-                            f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
-                                  + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
-                        Q[ir, i1, a] = f
+                    # (peaks only need those of the wheelsets on the span: with ring buffers the
+                    # others are not computed)
+                    if on or record:
+                        for ib in range(lo, hi):
+                            b = ib if full else pidx[ib]
+                            s0 = r[b]
+                            s1 = v * r1[b]
+                            s2 = v * v * r2[b] + acc * r1[b]
+                            if act[b]:
+                                for j in range(n):
+                                    Aj = U[ir, i1, nd + j]
+                                    Ad = V[ir, i1, nd + j]
+                                    s0 += phi[b, j] * Aj
+                                    s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
+                                    s2 += phi[b, j] * Acc[ir, i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
+                                        + (acc * dphi[b, j] - v * v * kw[j] * kw[j] * phi[b, j]) * Aj
+                            w0[b] = s0
+                            w1[b] = s1
+                            w2[b] = s2
+                        for ia in range(na if full else (1 if ncar > 0 else 0)):
+                            a = ia if full else a1
+                            if not (record or act[a]):
+                                continue
+                            f = P[a]
+                            for kk in range(pptr[a], pptr[a + 1]):
+                                b = pidx[kk]
+                                f -= Mw[a, b] * w2[b] + Ks[a, b] * w0[b] + Cs[a, b] * w1[b]
+                            d = adof[a]
+                            if d >= 0:
+                                f += (KG2[a, 0] * U[ir, i1, d] + KG2[a, 1] * U[ir, i1, d + 1]
+                                      + CG2[a, 0] * V[ir, i1, d] + CG2[a, 1] * V[ir, i1, d + 1])
+                            Q[ir, i1, a] = f
                     # ---- peaks ----------------------------------------------------------------
                     to = (k + 1 - k_entry) * dt if k >= 0 else t  # output time
                     if ncar > 0:
@@ -669,22 +698,50 @@ def _march(method, p1, p2, dt, nsteps, k_entry, v0, acc, L, kw, Mb, Cb, Kb, offs
                                 peaks[ir, P_MID_ACC] = abs(ya)
                             if mo > peaks[ir, P_MID_MOMENT]:
                                 peaks[ir, P_MID_MOMENT] = mo
-                        # every section at once, mode by mode (the same sum order per section)
-                        for isec in range(nsec):
-                            dy[isec] = 0.0
-                            da[isec] = 0.0
+                        # deck sections.  |y(x)| <= sum_j |A_j| max|phi_j| bounds every section
+                        # (rounding included, with room to spare): a level whose bound stays below
+                        # the peak so far cannot raise it and is skipped.
+                        pd = peaks[ir, P_DECK_DISP]
+                        pa = peaks[ir, P_DECK_ACC]
+                        bd = 0.0
+                        ba = 0.0
                         for j in range(n):
-                            uj = U[ir, i1, nd + j]
-                            aj = Acc[ir, i1, nd + j]
+                            bd += abs(U[ir, i1, nd + j]) * pmx[j]
+                            ba += abs(Acc[ir, i1, nd + j]) * pmx[j]
+                        need_d = not (bd * (1.0 + 1e-9) < pd)
+                        need_a = not (ba * (1.0 + 1e-9) < pa)
+                        # every section at once, mode by mode (the same sum order per section),
+                        # then branch-free maxima in scalars; the section of the acceleration peak
+                        # (its first occurrence) only when that peak rises
+                        if need_d:
                             for isec in range(nsec):
-                                dy[isec] += uj * phiT[j, isec]
-                                da[isec] += aj * phiT[j, isec]
-                        for isec in range(nsec):
-                            if dy[isec] > peaks[ir, P_DECK_DISP]:
-                                peaks[ir, P_DECK_DISP] = dy[isec]
-                            if abs(da[isec]) > peaks[ir, P_DECK_ACC]:
-                                peaks[ir, P_DECK_ACC] = abs(da[isec])
-                                peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
+                                dy[isec] = 0.0
+                            for j in range(n):
+                                uj = U[ir, i1, nd + j]
+                                for isec in range(nsec):
+                                    dy[isec] += uj * phiT[j, isec]
+                            md = pd
+                            for isec in range(nsec):
+                                yv = dy[isec]
+                                md = yv if yv > md else md
+                            peaks[ir, P_DECK_DISP] = md
+                        if need_a:
+                            for isec in range(nsec):
+                                da[isec] = 0.0
+                            for j in range(n):
+                                aj = Acc[ir, i1, nd + j]
+                                for isec in range(nsec):
+                                    da[isec] += aj * phiT[j, isec]
+                            ma = pa
+                            for isec in range(nsec):
+                                av = abs(da[isec])
+                                ma = av if av > ma else ma
+                            if ma > pa:
+                                for isec in range(nsec):
+                                    if abs(da[isec]) == ma:
+                                        peaks[ir, P_DECK_ACC] = ma
+                                        peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
+                                        break
         k += 1
     last = nsteps if record else nsteps & 1  # the row of the final state
     for ir in range(NR):
