@@ -136,6 +136,8 @@ def random_vs_dip(vehicle: str, count: int, repeats: int):
 #: Target of the pipeline's overhead over the kernel's own time on the end-to-end workload.
 OVERHEAD_TARGET = 0.25
 E2E_RUNS = 20000
+#: repeats of the end-to-end rows (each is two `vbi-study run` subprocesses and a kernel timing)
+E2E_REPEATS = 3
 
 E2E_STUDY = """name: e2e-n{modes}-{count}
 vehicle: {{preset: lou-zeng-2007}}
@@ -313,13 +315,13 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
               "expansion, the worker process, Parquet written) less the same command on a one-run study "
               "(start-up), over the runs. Kernel: the time inside the compiled kernel for the same runs, in this "
               "process. Overhead: end to end over kernel, less 1. Baseline: `vbi_study.reference` on 8 of the "
-              "runs, in this process.", "",
+              f"runs, in this process. Each row is repeated {E2E_REPEATS} times (`E2E_REPEATS`).", "",
               "| modes | baseline per run [ms] | end to end per run [us] | kernel per run [us] | overhead (median) "
               "| target | ratio baseline / end to end (median) | target | met |",
               "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1, 5, 15):
-            e2e, kern, base = end_to_end(n, count, reps, 8 if not quick else 2, tmp)
+            e2e, kern, base = end_to_end(n, count, min(reps, E2E_REPEATS), 8 if not quick else 2, tmp)
             over = np.median(e2e) / np.median(kern) - 1.0
             ratio = np.median(base) / np.median(e2e)
             ok = ratio >= TARGETS[n] and over <= OVERHEAD_TARGET
