@@ -174,7 +174,9 @@ def kernel_time(vehicle, runs, solver):
 def end_to_end(modes, count, repeats, n_base, tmp):
     """``vbi-study run --jobs 1`` on ``count`` runs of the paper case, each at its own speed:
     ``(e2e per run, kernel per run, baseline per run)`` [s], each an array over the repeats.  The
-    start-up (the same command on a one-run study) is subtracted from every wall time."""
+    start-up (the same command on a one-run study) is subtracted from every wall time.  Each repeat
+    measures all three one after the other, so that a ratio of one repeat compares times taken
+    under the same load of the machine."""
     tmp = Path(tmp)
     big, one = tmp / f"e2e-{modes}-{count}.yaml", tmp / f"e2e-{modes}-1.yaml"
     big.write_text(E2E_STUDY.format(modes=modes, count=count))
@@ -183,14 +185,13 @@ def end_to_end(modes, count, repeats, n_base, tmp):
     args = ["--out", str(out), "-q", "--force", "--jobs", "1"]
     run_cli(["run", str(one)] + args)  # warm the compile cache
     vehicle, solver, runs = _e2e_runs(big)
+    picks = [runs[i] for i in np.linspace(0, count - 1, n_base).astype(int)]
     e2e, kern, base = [], [], []
     for _ in range(repeats):
         start = run_cli(["run", str(one)] + args)[0]
         wall = run_cli(["run", str(big)] + args)[0]
         e2e.append((wall - start) / (count - 1))
         kern.append(kernel_time(vehicle, runs, solver) / count)
-    picks = [runs[i] for i in np.linspace(0, count - 1, n_base).astype(int)]
-    for _ in range(repeats):
         t0 = time.perf_counter()
         for bridge, v, a, irr, _, approach in picks:
             simulate_reference(vehicle, bridge, v, acceleration=a, irregularity=irr, solver=solver,
@@ -314,16 +315,18 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
               "Per run: the wall time of `vbi-study run STUDY --jobs 1 --force` (a subprocess: loading, "
               "expansion, the worker process, Parquet written) less the same command on a one-run study "
               "(start-up), over the runs. Kernel: the time inside the compiled kernel for the same runs, in this "
-              "process. Overhead: end to end over kernel, less 1. Baseline: `vbi_study.reference` on 8 of the "
-              f"runs, in this process. Each row is repeated {E2E_REPEATS} times (`E2E_REPEATS`).", "",
-              "| modes | baseline per run [ms] | end to end per run [us] | kernel per run [us] | overhead (median) "
-              "| target | ratio baseline / end to end (median) | target | met |",
+              "process. Baseline: `vbi_study.reference` on 8 of the runs, in this process. Each row is repeated "
+              f"{E2E_REPEATS} times (`E2E_REPEATS`), every repeat timing the three one after the other; the "
+              "overhead (end to end over kernel, less 1) and the ratio (baseline over end to end) are the medians "
+              "of the repeats' own ratios.", "",
+              "| modes | baseline per run [ms] | end to end per run [us] | kernel per run [us] | overhead "
+              "| target | ratio baseline / end to end | target | met |",
               "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1, 5, 15):
             e2e, kern, base = end_to_end(n, count, min(reps, E2E_REPEATS), 8 if not quick else 2, tmp)
-            over = np.median(e2e) / np.median(kern) - 1.0
-            ratio = np.median(base) / np.median(e2e)
+            over = float(np.median(e2e / kern)) - 1.0  # per repeat: the same load on both sides
+            ratio = float(np.median(base / e2e))
             ok = ratio >= TARGETS[n] and over <= OVERHEAD_TARGET
             lines.append(f"| n = {n} | {_spread(base, unit=1e3, fmt='{:.1f}')} | {_spread(e2e)} | {_spread(kern)} | "
                          f"{100 * over:.0f} % | <= {100 * OVERHEAD_TARGET:.0f} % | {ratio:.0f}x | >= {TARGETS[n]:.0f}x | "

@@ -264,15 +264,20 @@ def _with_dt(solver, dt):
 
 def takes_batch_kernel(case, histories: bool, memo) -> bool:
     """Whether a run goes through the batch kernel: peaks only, on a surface
-    :func:`vbi_study.batch.supports` (the one place that decides).  A surface that cannot be
-    built runs one by one, where its failure is recorded."""
+    :func:`vbi_study.batch.supports` (the one place that decides; asked once per distinct
+    surface of the batch).  A surface that cannot be built runs one by one, where its failure is
+    recorded."""
+    if histories:
+        return False
+    return memo.get("fast", case["irregularity"], _supported)
+
+
+def _supported(spec) -> bool:
     from ..batch import supports
     from .build import build_irregularity
 
-    if histories:
-        return False
     try:
-        return supports(memo.get("irregularity", case["irregularity"], build_irregularity))
+        return supports(build_irregularity(spec))
     except Exception:
         return False
 
