@@ -103,3 +103,18 @@ def test_a_result_that_overflows_is_stored_failed(tmp_path, histories):
     assert all(math.isnan(rows["bad"][m]) for m in ALL_METRICS)
     assert rows["good"]["status"] == "ok"
     assert np.isfinite([rows["good"][m] for m in ("bridge_mid_disp_max", "deck_acc_max")]).all()
+
+
+def test_a_value_parquet_cannot_hold_fails_its_run_not_the_batch(tmp_path):
+    """The loader refuses a seed beyond int64, but a library caller can hand one to the worker:
+    the columnar table falls back to row typing, and that run alone is stored failed."""
+    st, items = items_of(STUDY, tmp_path)
+    rid, case, gcols = items[0]
+    rid2, case2, gcols2 = items[1]
+    part = run_batch([(rid, case, dict(gcols, irregularity_seed=10**23)), (rid2, case2, dict(gcols2, irregularity_seed=7))], False)
+    columns = sorted(set(part.columns) - {"run_id"})
+    table, _ = summary_table(part, columns)
+    rows = {r["run_id"]: r for r in table.to_pylist()}
+    assert rows[rid]["status"] == "failed" and "does not fit" in rows[rid]["error"]
+    assert rows[rid]["irregularity_seed"] is None
+    assert rows[rid2]["status"] == "ok" and rows[rid2]["irregularity_seed"] == 7
