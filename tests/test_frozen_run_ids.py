@@ -5,8 +5,8 @@ expansion that changes one silently recomputes (or, worse, mixes) results.  The 
 ``tests/data/frozen-run-ids.json`` were written from the code of 2026-12-14 (after the
 store-integrity change, which changed identity on purpose); a change that means to change
 identity (a new model version, a new resolved key) regenerates that file and says so.  The
-committed result stores are a second, independent witness: every expanded id is in their
-manifests.
+committed HTML reports are a second, independent witness: every expanded id is in their run
+tables.
 """
 
 import hashlib
@@ -36,12 +36,16 @@ def test_committed_study_run_ids_are_frozen(path):
     assert hashlib.sha256("\n".join(ids).encode()).hexdigest() == want["sha256_of_ids"]
 
 
-@pytest.mark.parametrize("path", sorted(FROZEN))
-def test_committed_results_hold_every_expanded_run(path):
-    name = load_study(ROOT / path).name
-    manifest = json.loads((ROOT / "results" / name / "manifest.json").read_text())
-    missing = set(expanded_ids(path)) - set(manifest["run_ids"])
-    assert not missing, f"{len(missing)} run ids of {path} are not in results/{name}"
+#: the committed HTML reports list every run of their study (the run stores are not committed)
+REPORTED = ("paper-table1", "paper-table2", "hslm-a-15m", "hslm-a-20m", "freight-train-fra")
+
+
+@pytest.mark.parametrize("name", REPORTED)
+def test_committed_reports_hold_every_expanded_run(name):
+    html = (ROOT / "results" / "reports" / f"{name}.html").read_text()
+    ids = expanded_ids(f"studies/{name}.yaml")
+    missing = [i for i in ids if i not in html]
+    assert not missing, f"{len(missing)} run ids of studies/{name}.yaml are not in results/reports/{name}.html"
 
 
 def test_every_committed_study_is_frozen():
