@@ -87,16 +87,14 @@ def _plan_speeds(arr, length, bridge, speeds, solver):
 
 
 def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY,
-                   extended: bool = False, plans=None, steps=None) -> np.ndarray:
+                   extended: bool = False, steps=None) -> np.ndarray:
     """Peaks of each run: columns :data:`~vbi_study.response.METRICS` (the paper's seven), or
     with ``extended`` :data:`~vbi_study.response.ALL_METRICS`.
 
     ``runs`` is a sequence of ``(bridge, speed, acceleration, irregularity, dt)`` or
     ``(bridge, speed, acceleration, irregularity, dt, approach)``; ``dt`` may be None for
     ``solver.dt`` and ``approach`` None for the default.  Inputs are assumed valid (the pipeline
-    validates them first).  ``plans`` may hold each run's :func:`~vbi_study.simulation.plan_run`
-    already made (with the run's own solver settings).  ``steps``, a list, receives each run's
-    number of steps.
+    validates them first).  ``steps``, a list, receives each run's number of steps.
 
     Runs at constant speed on a surface that starts on the span (the common sweep) are planned
     together in closed form; the others one by one with :func:`~vbi_study.simulation.plan_run`.
@@ -136,11 +134,10 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
             gamma=solver.gamma, tail=solver.tail, sections=solver.sections))
         b_of[i] = bridges.setdefault(bridge, len(bridges))
         speed[i], acc[i], dtv[i] = v, a, dt
-        if plans is None and _simple(irr, float(a), approach):
+        if _simple(irr, float(a), approach):
             simple.setdefault((bridge, _surface_key(irr), dt), (irr, s, []))[2].append(i)
             continue
-        plan = plans[i] if plans is not None else plan_run(vehicle, bridge, float(v), float(a), irr, s,
-                                                          gravity, approach)
+        plan = plan_run(vehicle, bridge, float(v), float(a), irr, s, gravity, approach)
         t_cross[i], nsteps[i], k_entry[i] = plan.timing.t_cross, plan.timing.nsteps, plan.timing.k_entry
         car_in[i], car_out[i] = plan.car_in, plan.car_out
         init[i] = plan.init

@@ -20,7 +20,7 @@ from .schema import SCHEMA, StudyError, is_number
 
 #: what callers import from here (the validate stage's names re-exported for them)
 __all__ = ["Study", "StudyError", "load_study", "run_id", "normalise", "identity_fragment",
-           "validate_case", "SCHEMA", "SECTIONS", "resolve_case", "resolve_section", "resolve_solver",
+           "SCHEMA", "SECTIONS", "resolve_case", "resolve_section", "resolve_solver",
            "set_path", "is_number"]
 
 
@@ -78,11 +78,3 @@ def load_study(path, limits=None) -> Study:
     text = read_text(path, limits)
     data, lines = load_with_lines(text, path, limits)
     return Study(**validate(path, data, lines, text, limits))
-
-
-def validate_case(case: dict, err, base_dir=None):
-    """Build the models of a case; a core :class:`~vbi_study._validate.InputError` becomes a
-    study error on its field (structured: no message parsing)."""
-    from .validate import build_case
-
-    build_case(case, err, base_dir)

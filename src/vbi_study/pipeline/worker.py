@@ -269,15 +269,16 @@ def takes_batch_kernel(case, histories: bool, memo) -> bool:
     recorded."""
     if histories:
         return False
-    return memo.get("fast", case["irregularity"], _supported)
+    return memo.get("fast", case["irregularity"], lambda spec: _supported(spec, memo))
 
 
-def _supported(spec) -> bool:
+def _supported(spec, memo) -> bool:
+    """``batch.supports`` of the built surface, which stays in ``memo`` for the kernel call."""
     from ..batch import supports
     from .build import build_irregularity
 
     try:
-        return supports(build_irregularity(spec))
+        return supports(memo.get("irregularity", spec, build_irregularity))
     except Exception:
         return False
 
