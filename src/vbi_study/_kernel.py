@@ -1135,34 +1135,547 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
         k += 1
     last = nsteps if record else nsteps & 1  # the row of the final state
     for ir in range(NR):
-        # a state that overflowed stays NaN; the running maxima skip NaN, so they would keep the
-        # last finite (absurd) values: the whole run is NaN instead
         blown = False
         for i in range(N):
             if not (np.isfinite(U[ir, last, i]) and np.isfinite(V[ir, last, i]) and np.isfinite(Acc[ir, last, i])):
                 blown = True
-        if blown:
-            for i in range(N_PEAKS):
-                peaks[ir, i] = np.nan
-            continue
+        _finish_peaks(peaks, ir, secmx, sec_x, blown)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _finish_peaks(peaks, ir, secmx, sec_x, blown):
+    """The peaks of run ``ir`` at the end of its march: NaN for a run whose state overflowed (the
+    running maxima skip NaN, so they would keep the last finite, absurd values) and for a peak
+    never in its window; the minima un-negated; ``deck_acc_at``, the first section (from the
+    left) whose own peak is within AT_TOL of the deck peak, so that equal spans (a viaduct) give
+    the same section whatever the rounding."""
+    if blown:
         for i in range(N_PEAKS):
-            if peaks[ir, i] == -np.inf:  # never in its window, or not computed
-                peaks[ir, i] = np.nan
-        peaks[ir, P_W1_MIN] = -peaks[ir, P_W1_MIN]
-        peaks[ir, P_CF_MIN] = -peaks[ir, P_CF_MIN]
-        # deck_acc_at: the first section (from the left) whose own peak is within AT_TOL of the
-        # deck peak, so that equal spans (a viaduct) give the same section whatever the rounding
-        ma = peaks[ir, P_DECK_ACC]
-        if np.isfinite(ma):
-            for isec in range(nsec):
-                if secmx[ir, isec] >= ma * (1.0 - AT_TOL):
-                    peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
-                    break
+            peaks[ir, i] = np.nan
+        return
+    for i in range(N_PEAKS):
+        if peaks[ir, i] == -np.inf:  # never in its window, or not computed
+            peaks[ir, i] = np.nan
+    peaks[ir, P_W1_MIN] = -peaks[ir, P_W1_MIN]
+    peaks[ir, P_CF_MIN] = -peaks[ir, P_CF_MIN]
+    ma = peaks[ir, P_DECK_ACC]
+    if np.isfinite(ma):
+        for isec in range(sec_x.shape[0]):
+            if secmx[ir, isec] >= ma * (1.0 - AT_TOL):
+                peaks[ir, P_DECK_ACC_AT] = sec_x[isec]
+                break
+
+
+#: Runs marched in lockstep by :func:`_march_lanes` (the innermost, contiguous axis of its arrays)
+LANES = 16
+#: Largest number of modes marched in lockstep: its modal block is factorised densely, where the
+#: one-run kernel takes Woodbury's identity when fewer rank-1 terms than modes load it; for the
+#: paper's car (six terms) lockstep is 2.1x / 1.5x / 1.1x / 1.0x the one-run kernel at n = 1 / 6 /
+#: 8 / 10 (kernel time, 320 runs at their own speeds, dt = 0.005 s)
+LANE_MAX_MODES = 8
+#: Threshold of the lanes' LU without row exchanges: a pivot smaller than this fraction of the
+#: largest entry below it in its column (the one partial pivoting would take) sends the run back
+#: to the pivoting kernel (:func:`integrate`)
+LANE_PIVOT_MIN = 0.5
+
+
+class LaneWork(NamedTuple):
+    """Work arrays of :func:`_march_lanes` (allocated once by :func:`batch_peaks`); the last axis
+    of the lane arrays is the run, :data:`LANES` long."""
+
+    phi: np.ndarray  #: (na, n, LANES) mode shapes at the axles
+    dphi: np.ndarray
+    ddphi: np.ndarray
+    Pf: np.ndarray  #: (na + nd, n, LANES) rank-1 terms of the modal block
+    Qf: np.ndarray
+    E: np.ndarray  #: (n, n, LANES) the modal block and its LU factors
+    Bv: np.ndarray  #: (nd, n, LANES) car-mode coupling
+    Bm: np.ndarray
+    U: np.ndarray  #: (LANES, 2, N) two-row rings of the states (as :class:`State`, for :func:`_peaks`)
+    V: np.ndarray
+    Acc: np.ndarray
+    Q: np.ndarray  #: (LANES, 2, na) contact forces
+    R: np.ndarray  #: (N, LANES)
+    x: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    Rm: np.ndarray  #: (n, LANES)
+    r: np.ndarray  #: (na, LANES) surface and its derivatives
+    r1: np.ndarray
+    r2: np.ndarray
+    wp: np.ndarray
+    wq: np.ndarray
+    wq1: np.ndarray
+    w0: np.ndarray
+    w1: np.ndarray
+    w2: np.ndarray
+    actl: np.ndarray  #: (na, LANES) 1.0 where the axle is on the span
+    anyact: np.ndarray  #: (na,) bool: on the span in some run
+    act: np.ndarray  #: (na,) bool: one run's, for :func:`_peaks`
+    acar: np.ndarray  #: (max(ncar, 1),) bool: a car with an axle on the span in some run
+    rs: np.ndarray  #: (na,) one run's surface
+    r1s: np.ndarray
+    r2s: np.ndarray
+    rr0: np.ndarray  #: (1, 3, na) no samples
+    phiT: np.ndarray  #: (n, S) section shapes, sections contiguous per mode
+    pmx: np.ndarray  #: (spans, n) the largest |phi_j| on each span's sections
+    dy: np.ndarray  #: (S,)
+    da: np.ndarray
+    Dl: np.ndarray  #: (max(ncar, 1), 4) the cars' inverses
+    Dm: np.ndarray
+    Dg: np.ndarray  #: (n,)
+    kw2: np.ndarray
+    so: np.ndarray  #: (na,)
+    co: np.ndarray
+    lane: np.ndarray  #: (12, LANES) per-run scalars
+    blown: np.ndarray  #: (LANES,) bool
+
+
+@njit(cache=True, error_model="numpy")
+def lanes_work(na, n, N, ncar, nsec, nspan):
+    """Allocate :class:`LaneWork`."""
+    nd = N - n
+    L = LANES
+    z = np.zeros
+    return LaneWork(z((na, n, L)), z((na, n, L)), z((na, n, L)), z((na + nd, n, L)), z((na + nd, n, L)),
+                    z((n, n, L)), z((max(nd, 1), n, L)), z((max(nd, 1), n, L)), z((L, 2, N)), z((L, 2, N)),
+                    z((L, 2, N)), z((L, 2, na)), z((N, L)), z((N, L)), z((N, L)), z((N, L)), z((n, L)),
+                    z((na, L)), z((na, L)), z((na, L)), z((na, L)), z((na, L)), z((na, L)), z((na, L)),
+                    z((na, L)), z((na, L)), z((na, L)), np.zeros(na, dtype=np.bool_), np.zeros(na, dtype=np.bool_),
+                    np.zeros(max(ncar, 1), dtype=np.bool_), z(na), z(na),
+                    z(na), z((1, 3, na)), z((n, nsec)), z((nspan, n)), z(nsec), z(nsec), z((max(ncar, 1), 4)),
+                    z((max(ncar, 1), 4)), z(n), z(n), z(na), z(na), z((12, L)), np.zeros(L, dtype=np.bool_))
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
+def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out, linit, bridge, sections,
+                 vehicle, lkind, lpar, tab, ltab_ptr, ltab_len, U0, V0, A0, full_out, pivot_min, pk, secmx, bad, w):
+    """:data:`LANES` runs that share the bridge (one simply supported span, sine modes), the
+    vehicle (cars of two DOFs, or moving forces) and the time step, each at its own speed,
+    acceleration, approach and surface, marched in lockstep: the same operations as
+    :func:`_march` on one run, with every run's matrices of its own and the run as the innermost
+    (vectorised) index.  Axles off the span in one run have zero mode shapes there, so every run
+    follows one branch structure; the modal block is factorised densely without row exchanges
+    (``bad[l]`` is set where a pivot falls below ``pivot_min``, :data:`LANE_PIVOT_MIN`, of its column).  Run
+    ``l`` marches ``lnsteps[l]`` steps (the others carry on, unread) and its peaks go to
+    ``pk[l]``.  ``w`` holds the work arrays (:func:`lanes_work`)."""
+    method, p1, p2, dt = scheme.method, scheme.p1, scheme.p2, scheme.dt
+    L, kw, Mb, Cb, Kb = bridge.length, bridge.kw, bridge.Mb, bridge.Cb, bridge.Kb
+    mt_meta, mid_phi, mid_m = bridge.mt_meta, bridge.mid_phi, bridge.mid_m
+    sec_x, sec_phi = sections.x, sections.phi
+    offs, P, Mw, Cs, Ks = vehicle.offs, vehicle.P, vehicle.Mw, vehicle.Cs, vehicle.Ks
+    pptr, pidx, adof, KG2, CG2 = vehicle.pptr, vehicle.pidx, vehicle.adof, vehicle.KG2, vehicle.CG2
+    Mv2, Cv2, Kv2, cdof, a1 = vehicle.Mv2, vehicle.Cv2, vehicle.Kv2, vehicle.cdof, vehicle.a1
+    phi, dphi, ddphi, Pf, Qf, E = w.phi, w.dphi, w.ddphi, w.Pf, w.Qf, w.E
+    Bv, Bm, U, V, Acc, Q = w.Bv, w.Bm, w.U, w.V, w.Acc, w.Q
+    R, x, p, q, Rm = w.R, w.x, w.p, w.q, w.Rm
+    r, r1, r2, wp, wq, wq1, w0, w1, w2, act = w.r, w.r1, w.r2, w.wp, w.wq, w.wq1, w.w0, w.w1, w.w2, w.act
+    rs, r1s, r2s, actl, anyact = w.rs, w.r1s, w.r2s, w.actl, w.anyact
+    acar, blown, rr0 = w.acar, w.blown, w.rr0
+    phiT, pmx, dy, da, Dl, Dm, Dg, kw2, so, co = w.phiT, w.pmx, w.dy, w.da, w.Dl, w.Dm, w.Dg, w.kw2, w.so, w.co
+    ss, cs, sl, vl, col, fl, sj, cj, s1, c1, t1, t2 = (w.lane[0], w.lane[1], w.lane[2], w.lane[3], w.lane[4],
+                                                    w.lane[5], w.lane[6], w.lane[7], w.lane[8], w.lane[9],
+                                                    w.lane[10], w.lane[11])
+    n = kw.shape[0]
+    na = offs.shape[0]
+    ncar = cdof.shape[0]
+    N = U.shape[2]
+    nd = N - n
+    nsec = sec_x.shape[0]
+    nspan = mt_meta.shape[0]
+    spsec = nsec // nspan
+    nmid = mid_phi.shape[0]
+    dm = Mv2.shape[1]
+    for j in range(n):
+        kw2[j] = kw[j] * kw[j]
+        for sp in range(nspan):
+            pmx[sp, j] = 0.0
+    for isec in range(nsec):
+        sp = min(isec // spsec, nspan - 1)
+        for j in range(n):
+            phiT[j, isec] = sec_phi[isec, j]
+            pmx[sp, j] = max(pmx[sp, j], abs(sec_phi[isec, j]))
+    for a in range(na):
+        so[a] = np.sin(kw[0] * offs[a])
+        co[a] = np.cos(kw[0] * offs[a])
+    kend = 0
+    for l in range(LANES):
+        kend = max(kend, lnsteps[l])
+        bad[l] = False
+        blown[l] = False
+        for i in range(N_PEAKS):
+            pk[l, i] = -np.inf
+        pk[l, P_DECK_ACC_AT] = np.nan
+        for isec in range(nsec):
+            secmx[l, isec] = 0.0
+    if method == Method.WILSON:
+        th = p1
+        tau = th * dt
+        a0 = 6.0 / (tau * tau)
+        a1c = 3.0 / tau
+        cp2, cp3 = 2.0 * a1c, 2.0
+        cq2, cq3 = 2.0, 0.5 * tau
+        gamma = 0.5
+        a2 = 0.0
+        a3 = 0.0
+        u1 = 6.0 / (th * tau * tau)
+        u2 = 6.0 / (th * tau)
+        u3 = 1.0 - 3.0 / th
+    else:
+        beta, gamma = p1, p2
+        tau = dt
+        a0 = 1.0 / (beta * dt * dt)
+        a1c = gamma / (beta * dt)
+        a2 = 1.0 / (beta * dt)
+        a3 = 0.5 / beta - 1.0
+        cp2, cp3 = a2, a3
+        cq2, cq3 = gamma / beta - 1.0, 0.5 * dt * (gamma / beta - 2.0)
+        u1 = u2 = u3 = 0.0
+    for c in range(ncar):  # the cars' constant 2x2 inverses: Dl at every step, Dm at the initial state
+        for which in range(2):
+            ck_, cm_, cc_ = (1.0, a0, a1c) if which == 0 else (0.0, 1.0, 0.0)
+            d00 = ck_ * Kv2[c, 0, 0] + cm_ * Mv2[c, 0, 0] + cc_ * Cv2[c, 0, 0]
+            d01 = ck_ * Kv2[c, 0, 1] + cm_ * Mv2[c, 0, 1] + cc_ * Cv2[c, 0, 1]
+            d10 = ck_ * Kv2[c, 1, 0] + cm_ * Mv2[c, 1, 0] + cc_ * Cv2[c, 1, 0]
+            d11 = ck_ * Kv2[c, 1, 1] + cm_ * Mv2[c, 1, 1] + cc_ * Cv2[c, 1, 1]
+            det = d00 * d11 - d01 * d10
+            D = Dl if which == 0 else Dm
+            D[c, 0] = d11 / det
+            D[c, 1] = -d01 / det
+            D[c, 2] = -d10 / det
+            D[c, 3] = d00 / det
+    k = -1
+    while k < kend:
+        if k < 0:
+            levels = 1
+            i0 = 0
+            i1 = 0
+        else:
+            levels = 1 if method == Method.NEWMARK else 2
+            i0 = k & 1
+            i1 = (k + 1) & 1
+        for level in range(levels):
+            full = full_out or k < 0 or level == 0
+            if full:
+                lo, hi = 0, na
+            elif ncar == 0:
+                lo, hi = 0, 0
+            else:
+                lo, hi = pptr[a1], pptr[a1 + 1]
+            for l in range(LANES):
+                if k < 0:
+                    te = -lk_entry[l] * dt
+                elif level == 0:
+                    te = (k - lk_entry[l]) * dt + tau
+                else:
+                    te = (k - lk_entry[l]) * dt + dt
+                sl[l] = lv0[l] * te + 0.5 * lacc[l] * te * te
+                vl[l] = lv0[l] + lacc[l] * te
+                ss[l] = np.sin(kw[0] * sl[l])
+                cs[l] = np.cos(kw[0] * sl[l])
+            # ---- mode shapes at the axles, zero where an axle is off the span ------------------
+            for ia in range(lo, hi):
+                a = ia if full else pidx[ia]
+                on = False
+                for l in range(LANES):
+                    xa = sl[l] - offs[a]
+                    m = 1.0 if 0.0 <= xa <= L else 0.0
+                    actl[a, l] = m
+                    on = on or m > 0.0
+                anyact[a] = on
+                if not on:
+                    continue
+                for l in range(LANES):
+                    s1[l] = ss[l] * co[a] - cs[l] * so[a]
+                    c1[l] = cs[l] * co[a] + ss[l] * so[a]
+                    sj[l] = s1[l]
+                    cj[l] = c1[l]
+                for j in range(n):
+                    for l in range(LANES):
+                        m = actl[a, l]
+                        phi[a, j, l] = sj[l] * m
+                        dphi[a, j, l] = kw[j] * cj[l] * m
+                        ddphi[a, j, l] = -kw2[j] * sj[l] * m
+                        t1[l] = sj[l] * c1[l] + cj[l] * s1[l]
+                        cj[l] = cj[l] * c1[l] - sj[l] * s1[l]
+                        sj[l] = t1[l]
+            solve = (k < 0) or level == 0
+            if solve:
+                if k < 0:
+                    cm, cc, ck = 1.0, 0.0, 0.0
+                else:
+                    cm, cc, ck = a0, a1c, 1.0
+                for j in range(n):
+                    Dg[j] = ck * Kb[j] + cm * Mb[j] + cc * Cb[j]
+                kr = 0
+                for c in range(ncar):
+                    acar[c] = False
+                for a in range(na):
+                    if not anyact[a]:
+                        continue
+                    for j in range(n):
+                        for l in range(LANES):
+                            Pf[kr, j, l] = phi[a, j, l]
+                            Qf[kr, j, l] = 0.0
+                    for kk in range(pptr[a], pptr[a + 1]):
+                        b = pidx[kk]
+                        if not anyact[b]:
+                            continue
+                        mw = Mw[a, b]
+                        c0 = cm * mw + cc * Cs[a, b] + ck * Ks[a, b]
+                        for l in range(LANES):
+                            t1[l] = 2.0 * cc * vl[l] * mw + ck * (vl[l] * Cs[a, b] + lacc[l] * mw)
+                            t2[l] = ck * vl[l] * vl[l] * mw
+                        for j in range(n):
+                            for l in range(LANES):
+                                Qf[kr, j, l] += c0 * phi[b, j, l] + t2[l] * ddphi[b, j, l] + t1[l] * dphi[b, j, l]
+                    kr += 1
+                    d = adof[a]
+                    if d >= 0:
+                        c = d // 2  # its car (cars of two DOFs: pairwise from 0)
+                        if not acar[c]:
+                            acar[c] = True
+                            for j in range(n):
+                                for l in range(LANES):
+                                    Bv[d, j, l] = 0.0
+                                    Bv[d + 1, j, l] = 0.0
+                                    Bm[d, j, l] = 0.0
+                                    Bm[d + 1, j, l] = 0.0
+                        for i in range(2):
+                            g = ck * KG2[a, i] + cc * CG2[a, i]
+                            for l in range(LANES):
+                                t1[l] = ck * vl[l] * CG2[a, i]
+                            for j in range(n):
+                                for l in range(LANES):
+                                    Bv[d + i, j, l] -= g * phi[a, j, l] + t1[l] * dphi[a, j, l]
+                                    Bm[d + i, j, l] -= phi[a, j, l] * g
+                Di = Dm if k < 0 else Dl
+                for c in range(ncar):  # static condensation of each car: modal block -= Bm Di Bv
+                    d = cdof[c]
+                    if not acar[c]:
+                        continue
+                    for j in range(n):
+                        for l in range(LANES):
+                            b0 = Bv[d, j, l]
+                            b1 = Bv[d + 1, j, l]
+                            Bv[d, j, l] = Di[c, 0] * b0 + Di[c, 1] * b1
+                            Bv[d + 1, j, l] = Di[c, 2] * b0 + Di[c, 3] * b1
+                            Pf[kr, j, l] = Bm[d, j, l]
+                            Pf[kr + 1, j, l] = Bm[d + 1, j, l]
+                            Qf[kr, j, l] = -Bv[d, j, l]
+                            Qf[kr + 1, j, l] = -Bv[d + 1, j, l]
+                    kr += 2
+                # the modal block diag(Dg) + Pf^T Qf of every run, factorised without row exchanges
+                for i in range(n):
+                    for j in range(n):
+                        for l in range(LANES):
+                            E[i, j, l] = 0.0
+                    for t in range(kr):
+                        for j in range(n):
+                            for l in range(LANES):
+                                E[i, j, l] += Pf[t, i, l] * Qf[t, j, l]
+                    for l in range(LANES):
+                        E[i, i, l] += Dg[i]
+                for kc in range(n):
+                    for l in range(LANES):
+                        col[l] = 0.0
+                    for i in range(kc + 1, n):
+                        for l in range(LANES):
+                            col[l] = max(col[l], abs(E[i, kc, l]))
+                    for l in range(LANES):
+                        if not abs(E[kc, kc, l]) >= pivot_min * col[l]:
+                            bad[l] = True
+                        fl[l] = 1.0 / E[kc, kc, l]
+                    for i in range(kc + 1, n):
+                        for l in range(LANES):
+                            E[i, kc, l] *= fl[l]
+                        for j in range(kc + 1, n):
+                            for l in range(LANES):
+                                E[i, j, l] -= E[i, kc, l] * E[kc, j, l]
+            # ---- surfaces under the axles evaluated at this level, run by run ----------------
+            for l in range(LANES):
+                _surface(lkind[l], lpar[l], rr0, 0, tab, ltab_ptr[l], ltab_len[l], offs, sl[l], lo, hi, full,
+                         pidx, rs, r1s, r2s)
+                for ia in range(lo, hi):
+                    a = ia if full else pidx[ia]
+                    r[a, l] = rs[a]
+                    r1[a, l] = r1s[a]
+                    r2[a, l] = r2s[a]
+            if solve:
+                # ---- right-hand sides R = F(te) + M(te) p + C(te) q -----------------------------
+                for i in range(N):
+                    for l in range(LANES):
+                        if k < 0:
+                            p[i, l] = 0.0
+                            q[i, l] = 0.0
+                        else:
+                            p[i, l] = a0 * U[l, i0, i] + cp2 * V[l, i0, i] + cp3 * Acc[l, i0, i]
+                            q[i, l] = a1c * U[l, i0, i] + cq2 * V[l, i0, i] + cq3 * Acc[l, i0, i]
+                        R[i, l] = 0.0
+                for c in range(ncar):
+                    d = cdof[c]
+                    for i in range(2):
+                        for j in range(2):
+                            for l in range(LANES):
+                                R[d + i, l] += Mv2[c, i, j] * p[d + j, l] + Cv2[c, i, j] * q[d + j, l]
+                for j in range(n):
+                    for l in range(LANES):
+                        R[nd + j, l] = Mb[j] * p[nd + j, l] + Cb[j] * q[nd + j, l]
+                for a in range(na):
+                    d = adof[a]
+                    if d >= 0:
+                        for l in range(LANES):
+                            R[d, l] += KG2[a, 0] * r[a, l] + vl[l] * CG2[a, 0] * r1[a, l]
+                            R[d + 1, l] += KG2[a, 1] * r[a, l] + vl[l] * CG2[a, 1] * r1[a, l]
+                    if anyact[a]:
+                        for l in range(LANES):
+                            wp[a, l] = 0.0
+                            wq[a, l] = 0.0
+                            wq1[a, l] = 0.0
+                        for j in range(n):
+                            for l in range(LANES):
+                                wp[a, l] += phi[a, j, l] * p[nd + j, l]
+                                wq[a, l] += phi[a, j, l] * q[nd + j, l]
+                                wq1[a, l] += dphi[a, j, l] * q[nd + j, l]
+                for a in range(na):
+                    if not anyact[a]:
+                        continue
+                    d = adof[a]
+                    for l in range(LANES):
+                        fl[l] = P[a]
+                    for kk in range(pptr[a], pptr[a + 1]):
+                        b = pidx[kk]
+                        for l in range(LANES):
+                            fl[l] -= (Ks[a, b] * r[b, l] + vl[l] * Cs[a, b] * r1[b, l]
+                                      + Mw[a, b] * (vl[l] * vl[l] * r2[b, l] + lacc[l] * r1[b, l]))
+                        if anyact[b]:
+                            for l in range(LANES):
+                                fl[l] += Mw[a, b] * wp[b, l] + Cs[a, b] * wq[b, l] + 2.0 * vl[l] * Mw[a, b] * wq1[b, l]
+                    if d >= 0:
+                        for l in range(LANES):
+                            R[d, l] -= CG2[a, 0] * wq[a, l]
+                            R[d + 1, l] -= CG2[a, 1] * wq[a, l]
+                            fl[l] -= CG2[a, 0] * q[d, l] + CG2[a, 1] * q[d + 1, l]
+                    for j in range(n):
+                        for l in range(LANES):
+                            R[nd + j, l] += fl[l] * phi[a, j, l]
+                # ---- solve: condense the cars, modal solve, back to the cars --------------------
+                for j in range(n):
+                    for l in range(LANES):
+                        Rm[j, l] = R[nd + j, l]
+                for c in range(ncar):
+                    d = cdof[c]
+                    for l in range(LANES):
+                        y0 = Di[c, 0] * R[d, l] + Di[c, 1] * R[d + 1, l]
+                        y1 = Di[c, 2] * R[d, l] + Di[c, 3] * R[d + 1, l]
+                        x[d, l] = y0
+                        x[d + 1, l] = y1
+                    if not acar[c]:
+                        continue
+                    for j in range(n):  # (zero in a run where the car is off the span)
+                        for l in range(LANES):
+                            Rm[j, l] -= Bm[d, j, l] * x[d, l] + Bm[d + 1, j, l] * x[d + 1, l]
+                for kc in range(n):
+                    for i in range(kc + 1, n):
+                        for l in range(LANES):
+                            Rm[i, l] -= E[i, kc, l] * Rm[kc, l]
+                for kc in range(n - 1, -1, -1):
+                    for j in range(kc + 1, n):
+                        for l in range(LANES):
+                            Rm[kc, l] -= E[kc, j, l] * Rm[j, l]
+                    for l in range(LANES):
+                        Rm[kc, l] /= E[kc, kc, l]
+                for j in range(n):
+                    for l in range(LANES):
+                        x[nd + j, l] = Rm[j, l]
+                for c in range(ncar):
+                    d = cdof[c]
+                    if not acar[c]:
+                        continue
+                    for j in range(n):
+                        for l in range(LANES):
+                            x[d, l] -= Bv[d, j, l] * Rm[j, l]
+                            x[d + 1, l] -= Bv[d + 1, j, l] * Rm[j, l]
+                # ---- update the states to t + dt ---------------------------------------------
+                if k < 0:
+                    for i in range(N):
+                        for l in range(LANES):
+                            if linit[l]:
+                                U[l, 0, i] = U0[l, i]
+                                V[l, 0, i] = V0[l, i]
+                                Acc[l, 0, i] = A0[l, i]
+                            else:
+                                U[l, 0, i] = 0.0
+                                V[l, 0, i] = 0.0
+                                Acc[l, 0, i] = x[i, l]
+                elif method == Method.WILSON:
+                    for i in range(N):
+                        for l in range(LANES):
+                            an = u1 * (x[i, l] - U[l, i0, i]) - u2 * V[l, i0, i] + u3 * Acc[l, i0, i]
+                            U[l, i1, i] = U[l, i0, i] + dt * V[l, i0, i] + dt * dt / 6.0 * (an + 2.0 * Acc[l, i0, i])
+                            V[l, i1, i] = V[l, i0, i] + 0.5 * dt * (an + Acc[l, i0, i])
+                            Acc[l, i1, i] = an
+                else:
+                    for i in range(N):
+                        for l in range(LANES):
+                            an = a0 * (x[i, l] - U[l, i0, i]) - a2 * V[l, i0, i] - a3 * Acc[l, i0, i]
+                            V[l, i1, i] = V[l, i0, i] + dt * ((1.0 - gamma) * Acc[l, i0, i] + gamma * an)
+                            U[l, i1, i] = x[i, l]
+                            Acc[l, i1, i] = an
+            if k < 0 or level == levels - 1:
+                # ---- contact forces P - Mw w'' - Ks w - Cs w' + KG qv + CG qv' -----------------
+                for ib in range(lo, hi):
+                    b = ib if full else pidx[ib]
+                    for l in range(LANES):
+                        w0[b, l] = r[b, l]
+                        w1[b, l] = vl[l] * r1[b, l]
+                        w2[b, l] = vl[l] * vl[l] * r2[b, l] + lacc[l] * r1[b, l]
+                    if anyact[b]:
+                        for j in range(n):
+                            for l in range(LANES):
+                                Aj = U[l, i1, nd + j]
+                                Ad = V[l, i1, nd + j]
+                                w0[b, l] += phi[b, j, l] * Aj
+                                w1[b, l] += phi[b, j, l] * Ad + vl[l] * dphi[b, j, l] * Aj
+                                w2[b, l] += (phi[b, j, l] * Acc[l, i1, nd + j] + 2.0 * vl[l] * dphi[b, j, l] * Ad
+                                             + (lacc[l] * dphi[b, j, l] + vl[l] * vl[l] * ddphi[b, j, l]) * Aj)
+                for ia in range(na if full else (1 if ncar > 0 else 0)):
+                    a = ia if full else a1
+                    for l in range(LANES):
+                        fl[l] = P[a]
+                    for kk in range(pptr[a], pptr[a + 1]):
+                        b = pidx[kk]
+                        for l in range(LANES):
+                            fl[l] -= Mw[a, b] * w2[b, l] + Ks[a, b] * w0[b, l] + Cs[a, b] * w1[b, l]
+                    d = adof[a]
+                    if d >= 0:
+                        for l in range(LANES):
+                            fl[l] += (KG2[a, 0] * U[l, i1, d] + KG2[a, 1] * U[l, i1, d + 1]
+                                      + CG2[a, 0] * V[l, i1, d] + CG2[a, 1] * V[l, i1, d + 1])
+                    for l in range(LANES):
+                        Q[l, i1, a] = fl[l]
+                # ---- peaks, run by run (the one place they are computed: _peaks) ----------------
+                for l in range(LANES):
+                    if k >= lnsteps[l]:
+                        continue  # this run has ended
+                    to = (k + 1 - lk_entry[l]) * dt if k >= 0 else -lk_entry[l] * dt
+                    for a in range(na):
+                        act[a] = actl[a, l] > 0.0
+                    _peaks(l, i1, to, lt_end[l], full, U, Acc, Q, pk, P, act, adof, cdof, lcar_in[l], lcar_out[l],
+                           a1, n, nd, nmid, nspan, mt_meta, mid_phi, mid_m, spsec, pmx, phiT, dy, da, sec_x, secmx)
+                    if k + 1 == lnsteps[l]:  # its final state: a state that overflowed makes it NaN
+                        for i in range(N):
+                            if not (np.isfinite(U[l, i1, i]) and np.isfinite(V[l, i1, i])
+                                    and np.isfinite(Acc[l, i1, i])):
+                                blown[l] = True
+        k += 1
+    for l in range(LANES):
+        _finish_peaks(pk, l, secmx, sec_x, blown[l])
 
 
 @njit(cache=True, error_model="numpy")
 def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surfaces, U0, V0, A0, out,
-                all_axles):
+                all_axles, lanes, lanes_used, pivot_min):
     """Peaks of many runs of one vehicle and mode count.  Runs ``group_start[g]`` to
     ``group_start[g + 1]`` share bridge, speed, acceleration, dt and approach.  The tuples hold a
     leading group axis: ``crossings`` (every field; ``car_in``/``car_out`` (G, ncar)), ``bridges``
@@ -1170,7 +1683,13 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
     ``mt_meta`` (G, spans, 4), ``mt_geom`` (G, spans, 2), ``mid_phi``/``mid_m`` (G, midspans, n)),
     ``sections`` ((G, S), (G, S, n)), and the time steps ``scheme.dt`` (G,); ``surfaces`` a leading
     run axis on ``kind, par, tab_ptr, tab_len`` (``tab`` shared, no samples).  Runs with
-    ``crossings.init[g]`` start from the state ``U0, V0, A0[run]``; ``out[run]`` receives the peaks."""
+    ``crossings.init[g]`` start from the state ``U0, V0, A0[run]``; ``out[run]`` receives the peaks.
+
+    ``lanes`` (B, :data:`LANES`) lists blocks of one-run groups that share the bridge (one
+    simply supported span) and the time step, for a vehicle of two-DOF cars or moving forces:
+    block ``b`` is marched in lockstep by :func:`_march_lanes` (its first ``lanes_used[b]``
+    entries; the rest repeat one of them and are discarded).  A run whose factorisation there
+    would have needed a row exchange is marched again, alone, by :func:`integrate`."""
     n = bridges.kw.shape[1]
     N = U0.shape[1]  # the cars' DOFs and the modes
     na = vehicle.offs.shape[0]
@@ -1184,7 +1703,45 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
     Q = np.zeros((big, 2, na))
     dummy = np.zeros((1, 3, na))
     cr, bm, sc, sf = crossings, bridges, sections, surfaces
+    laned = np.zeros(G, dtype=np.bool_)
+    B = lanes.shape[0]
+    if B > 0:
+        ncar = vehicle.cdof.shape[0]
+        w = lanes_work(na, n, N, ncar, sc.x.shape[1], bm.mt_meta.shape[1])
+        pk = np.zeros((LANES, N_PEAKS))
+        secmx = np.zeros((LANES, sc.x.shape[1]))
+        bad = np.zeros(LANES, dtype=np.bool_)
+        lv0, lacc, lt_end = np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
+        lk_entry, lnsteps = np.zeros(LANES, dtype=np.int64), np.zeros(LANES, dtype=np.int64)
+        lcar_in, lcar_out = np.zeros((LANES, ncar)), np.zeros((LANES, ncar))
+        linit = np.zeros(LANES, dtype=np.bool_)
+        lkind, lpar = np.zeros(LANES, dtype=np.int64), np.zeros((LANES, 3))
+        ltab_ptr, ltab_len = np.zeros(LANES, dtype=np.int64), np.zeros(LANES, dtype=np.int64)
+        lU0, lV0, lA0 = np.zeros((LANES, N)), np.zeros((LANES, N)), np.zeros((LANES, N))
+        for b in range(B):
+            for l in range(LANES):
+                g = lanes[b, l]
+                i = group_start[g]
+                lv0[l], lacc[l], lk_entry[l], lnsteps[l] = cr.v0[g], cr.acc[g], cr.k_entry[g], cr.nsteps[g]
+                lt_end[l] = cr.t_cross[g] * (1.0 + 1e-12)
+                lcar_in[l], lcar_out[l], linit[l] = cr.car_in[g], cr.car_out[g], cr.init[g]
+                lkind[l], lpar[l], ltab_ptr[l], ltab_len[l] = sf.kind[i], sf.par[i], sf.tab_ptr[i], sf.tab_len[i]
+                lU0[l], lV0[l], lA0[l] = U0[i], V0[i], A0[i]
+            g = lanes[b, 0]
+            _march_lanes(Scheme(scheme.method, scheme.p1, scheme.p2, scheme.dt[g]), lv0, lacc, lk_entry, lnsteps,
+                         lt_end, lcar_in, lcar_out, linit,
+                         ModeData(bm.shape[g], bm.length[g], bm.kw[g], bm.Mb[g], bm.Cb[g], bm.Kb[g],
+                                  bm.mt_meta[g], bm.mt_geom[g], bm.mt_val, bm.mid_phi[g], bm.mid_m[g]),
+                         Sections(sc.x[g], sc.phi[g]), vehicle, lkind, lpar, sf.tab, ltab_ptr, ltab_len,
+                         lU0, lV0, lA0, all_axles, pivot_min, pk, secmx, bad, w)
+            for l in range(lanes_used[b]):
+                g = lanes[b, l]
+                if not bad[l]:  # else marched again below
+                    laned[g] = True
+                    out[group_start[g]] = pk[l]
     for g in range(G):
+        if laned[g]:
+            continue
         i, j = group_start[g], group_start[g + 1]
         m = j - i
         if cr.init[g]:

@@ -81,8 +81,38 @@ def _plan_speeds(arr, length, bridge, speeds, solver):
     return t_cross, after, car_in * (1.0 - slack), car_out * (1.0 + slack)
 
 
+def _lane_blocks(start, shape, gb, dt, cars_ok):
+    """Blocks of :data:`~vbi_study._kernel.LANES` one-run groups for the lockstep kernel: groups
+    of one run on one simply supported span (sine modes), the same bridge and time step, in their
+    order (by speed), where ``cars_ok`` (at most :data:`~vbi_study._kernel.LANE_MAX_MODES` modes,
+    every car of two DOFs or moving forces).  A block of fewer than
+    two runs is left to the one-run kernel; a short last block repeats its last group.  Returns
+    ``(blocks (B, LANES) int64, used (B,) int64)``."""
+    W = _kernel.LANES
+    none = np.zeros((0, W), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if not cars_ok or shape.size == 0:
+        return none
+    elig = np.flatnonzero((np.diff(start) == 1) & (shape == _kernel.ShapeKind.SINE))
+    if len(elig) < 2:
+        return none
+    elig = elig[np.lexsort((elig, dt[elig], gb[elig]))]
+    key = np.stack([gb[elig], dt[elig]], axis=1)
+    cut = np.flatnonzero(np.any(key[1:] != key[:-1], axis=1)) + 1
+    blocks, used = [], []
+    for part in np.split(elig, cut):
+        for b in range(0, len(part), W):
+            chunk = part[b:b + W]
+            if len(chunk) < 2:
+                continue
+            used.append(len(chunk))
+            blocks.append(np.concatenate([chunk, np.full(W - len(chunk), chunk[-1])]))
+    if not blocks:
+        return none
+    return np.array(blocks, dtype=np.int64), np.array(used, dtype=np.int64)
+
+
 def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVITY,
-                   extended: bool = False, steps=None) -> np.ndarray:
+                   extended: bool = False, steps=None, lockstep: bool = True) -> np.ndarray:
     """Peaks of each run: columns :data:`~vbi_study.response.METRICS` (the paper's seven), or
     with ``extended`` :data:`~vbi_study.response.ALL_METRICS`.
 
@@ -90,6 +120,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     ``(bridge, speed, acceleration, irregularity, dt, approach)``; ``dt`` may be None for
     ``solver.dt`` and ``approach`` None for the default.  Inputs are assumed valid (the pipeline
     validates them first).  ``steps``, a list, receives each run's number of steps.
+    ``lockstep=False`` marches every group alone (the lockstep kernel's reference in the tests).
 
     Runs at constant speed on a surface that starts on the span (the common sweep) are planned
     together in closed form; the others one by one with :func:`~vbi_study.simulation.plan_run`.
@@ -102,7 +133,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
         for c in sorted(set(counts)):
             idx = [i for i, k in enumerate(counts) if k == c]
             sub_steps = [] if steps is not None else None
-            part = crossing_peaks(vehicle, [runs[i] for i in idx], solver, gravity, extended, sub_steps)
+            part = crossing_peaks(vehicle, [runs[i] for i in idx], solver, gravity, extended, sub_steps, lockstep)
             if out is None:
                 out = np.empty((len(runs), part.shape[1]))
                 all_steps = [0] * len(runs)
@@ -218,6 +249,8 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     tab = np.ascontiguousarray(np.concatenate(tables)) if len(tables) > 1 else tables[0]
     out = np.empty((M, _kernel.N_PEAKS))
     method, p1, p2 = method_code(solver)
+    lanes, used = _lane_blocks(start, shape, gb, dtv[first], lockstep and nb <= _kernel.LANE_MAX_MODES
+                               and (ncar == 0 or bool(np.all(arr["csize"] == 2))))
     t0 = time.perf_counter()
     _kernel.batch_peaks(_kernel.Scheme(method, p1, p2, dtv[first]), start,
                         _kernel.Crossing(nsteps[first], k_entry[first], speed[first], acc[first], t_cross[first],
@@ -226,7 +259,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
                         _kernel.ModeData(shape, L, kw, Mb, Cb, Kb, mt_meta, mt_geom, mt_val, mid_phi, mid_m),
                         _kernel.Sections(sec_x, sec_phi), arr["kernel"],
                         _kernel.Surfaces(kind[order], par[order], None, None, tab, tab_ptr[order], tab_len[order]),
-                        U0[order], V0[order], A0[order], out, extended)
+                        U0[order], V0[order], A0[order], out, extended, lanes, used, _kernel.LANE_PIVOT_MIN)
     _KERNEL_SECONDS[0] += time.perf_counter() - t0
     result = np.empty_like(out)
     result[order] = out

@@ -1,0 +1,132 @@
+"""The lockstep kernel (:func:`vbi_study._kernel._march_lanes`: runs at their own speeds marched
+side by side, the run as the innermost index) against the one-run kernel on the same runs
+(``crossing_peaks(..., lockstep=False)``, itself held to the full-assembly reference in
+``test_reference_equivalence.py``), and against ``simulate(...).peaks()`` on a sample of them.
+
+The two differ only in the order of floating-point operations (dense LU without row exchanges
+against LU with partial pivoting or Woodbury's identity): observed at most 1.4e-12 of each
+column's largest value over the cases below (paper-n8-newmark); the tolerance, 1e-10, leaves a
+factor of 70.  Broken once on purpose (the ``v^2 m phi''`` term of the axle coupling dropped in the
+lockstep kernel) every case but the moving forces fails (its largest column errors 1e-5 to 5e-4)."""
+
+import numpy as np
+import pytest
+
+from vbi_study import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, Bridge, CosineDip, MovingForces, SolverSettings,
+                       Train, simulate)
+from vbi_study import _kernel, batch
+from vbi_study.batch import crossing_peaks
+from vbi_study.response import ALL_METRICS
+from vbi_study.track import RandomProfile, TrackSpectrum
+from vbi_study.trains import hslm_a
+
+TOL = 1e-10
+SOFT = Bridge(span=24.0, E=2.943e10, I=3.0, mass=3.0e4, damping_ratio=0.01)
+TRAIN = Train((LOU_ZENG_2007_CAR, MovingForces((0.0, 2.5), (1e5, 1.2e5)), LOU_ZENG_2007_CAR), gaps=(2.0, 3.0))
+
+
+def _runs(count, bridge=LOU_ZENG_2007_BRIDGE, lo=20.0, hi=40.0, irr=CosineDip(1e-3, 3.0, 10.0), acc=0.0):
+    return [(bridge, float(v), acc, irr, None) for v in np.linspace(lo, hi, count)]
+
+
+def random_runs(count):
+    prof = [RandomProfile(TrackSpectrum("fra", 4), (1.524, 30.0), 200, seed) for seed in range(count)]
+    return [(LOU_ZENG_2007_BRIDGE, float(v), 0.0, p, None) for v, p in zip(np.linspace(20.0, 36.0, count), prof)]
+
+
+CASES = {
+    # name: (vehicle, runs, modes, method)
+    "paper-n1": (LOU_ZENG_2007_CAR, _runs(35), 1, "wilson-theta"),
+    "paper-n5": (LOU_ZENG_2007_CAR, _runs(40), 5, "wilson-theta"),
+    "paper-n8-newmark": (LOU_ZENG_2007_CAR, _runs(21), 8, "newmark"),
+    "smooth-accelerating": (LOU_ZENG_2007_CAR, _runs(18, irr=None, acc=0.7), 3, "wilson-theta"),
+    "two-bridges-two-dt": (LOU_ZENG_2007_CAR,
+                           _runs(19) + _runs(17, bridge=SOFT, irr=CosineDip(2e-3, 1.0, 7.0))
+                           + [(LOU_ZENG_2007_BRIDGE, float(v), 0.0, None, 0.002) for v in np.linspace(25, 35, 9)],
+                           4, "wilson-theta"),
+    "random-track": (LOU_ZENG_2007_CAR, random_runs(20), 4, "wilson-theta"),
+    "train": (TRAIN, _runs(20, irr=CosineDip(2e-3, 1.0, 7.0)), 4, "newmark"),
+    "hslm-a1": (hslm_a("A1"), _runs(18, lo=40.0, hi=100.0, irr=None), 3, "wilson-theta"),
+}
+
+
+def _solver(modes, method):
+    return SolverSettings(method=method, modes=modes, dt=0.004, tail=0.3)
+
+
+def _scaled_error(a, b):
+    """Largest difference in each column over the column's largest magnitude (NaN where both are)."""
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    ok = ~np.isnan(b)
+    scale = np.array([np.max(np.abs(b[ok[:, c], c]), initial=0.0) for c in range(b.shape[1])])
+    d = np.where(ok, np.abs(a - b), 0.0)
+    return np.max(d, axis=0) / np.where(scale > 0, scale, 1.0)
+
+
+def _blocks(vehicle, runs, solver):
+    """How many runs the lockstep kernel takes (so that no case here passes on the one-run path)."""
+    seen = []
+    real = batch._lane_blocks
+
+    def spy(*args):
+        out = real(*args)
+        seen.append(int(out[1].sum()))
+        return out
+
+    batch._lane_blocks = spy
+    try:
+        crossing_peaks(vehicle, runs, solver, extended=True)
+    finally:
+        batch._lane_blocks = real
+    return sum(seen)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_lockstep_equals_the_one_run_kernel(case):
+    vehicle, runs, modes, method = CASES[case]
+    s = _solver(modes, method)
+    fast = crossing_peaks(vehicle, runs, s, extended=True)
+    one = crossing_peaks(vehicle, runs, s, extended=True, lockstep=False)
+    err = _scaled_error(fast, one)
+    assert np.max(err) < TOL, dict(zip(ALL_METRICS, err))
+    assert _blocks(vehicle, runs, s) >= len(runs) - 2  # all but a leftover single run or two
+    for i in (0, len(runs) // 2, len(runs) - 1):  # and against simulate, run by run
+        br, v, a, irr, dt = runs[i]
+        ref = simulate(vehicle, br, v, acceleration=a, irregularity=irr, check_resolution=False,
+                       solver=SolverSettings(method=method, modes=modes, dt=dt or 0.004, tail=0.3)).peaks()
+        for m, x in zip(ALL_METRICS, fast[i]):
+            if np.isnan(ref[m]):
+                assert np.isnan(x), m
+            else:
+                assert x == pytest.approx(ref[m], rel=TOL, abs=TOL * abs(np.nanmax(np.abs(one[:, ALL_METRICS.index(m)])))), m
+
+
+def test_a_run_whose_pivot_fails_is_marched_again_alone(monkeypatch):
+    """With an unreachable pivot threshold every lane is flagged, and every run comes from the
+    one-run kernel: bit for bit its numbers (with the real threshold they differ in the last bits)."""
+    vehicle, runs, modes, method = CASES["paper-n5"]
+    s = _solver(modes, method)
+    one = crossing_peaks(vehicle, runs, s, extended=True, lockstep=False)
+    assert not np.array_equal(crossing_peaks(vehicle, runs, s, extended=True), one, equal_nan=True)
+    monkeypatch.setattr(_kernel, "LANE_PIVOT_MIN", np.inf)
+    assert np.array_equal(crossing_peaks(vehicle, runs, s, extended=True), one, equal_nan=True)
+
+
+def test_which_runs_go_in_lockstep():
+    """Blocks hold one-run groups of one bridge and time step, 2..LANES of them; the rest run alone."""
+    W = _kernel.LANES
+    G = W + 5
+    start = np.arange(G + 1, dtype=np.int64)
+    start[-1] += 1  # the last group holds two runs (runs sharing a speed): never in lockstep
+    sine = np.full(G, _kernel.ShapeKind.SINE)
+    gb = np.zeros(G, dtype=np.int64)
+    gb[W + 3] = 1  # a lone group of another bridge: alone
+    dt = np.full(G, 0.004)
+    blocks, used = batch._lane_blocks(start, sine, gb, dt, True)
+    assert used.tolist() == [W, 3]
+    assert blocks[0].tolist() == list(range(W))
+    assert blocks[1].tolist() == [W, W + 1, W + 2] + [W + 2] * (W - 3)
+    assert batch._lane_blocks(start, sine, gb, dt, False)[0].shape == (0, W)
+    table = sine.copy()
+    table[:] = _kernel.ShapeKind.MODE_TABLE
+    assert batch._lane_blocks(start, table, gb, dt, True)[0].shape == (0, W)
