@@ -342,6 +342,30 @@ def test_force_keeps_other_versions_rows(tmp_path):
     assert sorted(direct_rows(out / "fv")["speed"]) == [10.0, 20.0, 30.0]
 
 
+def test_runs_again_with_force_keep_the_journal_to_the_live_batches(tmp_path):
+    """Each ``--force`` run supersedes every row; compaction then rewrites the journal as the live
+    batches alone behind one checkpoint line, so it stays the same size run after run (it grew by
+    every run's ids each time before), batch numbers keep rising, and the rows are those of the
+    grid, once each."""
+    out = tmp_path / "out"
+    p = write(tmp_path, "grid:\n  speed: {linspace: [20.0, 30.0, 6]}\n", name="jf")
+    sizes, names = [], []
+    for _ in range(4):
+        r = invoke("run", p, "--out", out, "-q", "--force", "--batch-size", "2")
+        assert r.exit_code == 0 and "6 ok, 0 failed, 0 already stored" in r.output, r.output
+        entries = Store(out / "jf").journal()
+        sizes.append(len(entries))
+        names.append(sorted(e["summary"] for e in entries if e.get("summary")))
+        assert len(direct_rows(out / "jf")) == 6 and direct_rows(out / "jf")["run_id"].is_unique
+        assert Store(out / "jf").verify() == []
+    assert sizes[0] == 3 and sizes[1:] == [4, 4, 4]  # 3 batches (+ the checkpoint once superseded)
+    assert entries[0]["op"] == "checkpoint" and entries[0]["batch"] >= 3 * 3 + 2
+    flat = [n for ns in names for n in ns]
+    assert len(flat) == len(set(flat))  # a part name is never reused
+    df = Store(out / "jf").read_summary()
+    assert sorted(df["speed"]) == pytest.approx([20.0, 22.0, 24.0, 26.0, 28.0, 30.0])
+
+
 # --- 4. failure isolation, a truthful manifest ---------------------------------------------------
 
 def test_memory_error_and_unstorable_value_isolated_manifest_truthful(tmp_path):

@@ -526,27 +526,36 @@ class Store:
             frames = [self._read_part(str(p.relative_to(self.root)), columns).to_pandas()
                       for p in sorted(self.summary_dir.glob("part-*.parquet"))]
             df = pd.concat(frames, ignore_index=True)
-        else:
-            def read(live):
-                chosen = self._chosen(live)
-                frames = []
-                for k in sorted(live):
-                    e = live[k]
-                    if not e.get("summary"):
-                        continue
-                    rel = f"summary.parquet/{e['summary']}"
-                    t = self._read_part(rel, columns, info=e["files"].get(rel)).to_pandas()
-                    if "run_id" in t:
-                        t = t[[chosen.get(r) == k for r in t["run_id"]]]
-                    frames.append(t)
-                return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-            df = self._snapshot(read)
-        if df.empty:
+            if df.empty:
+                return df
+            ids = self.read_manifest().get("run_ids") if current_only else None
+            if ids is not None and "run_id" in df:
+                df = df[df["run_id"].isin(set(ids))].reset_index(drop=True)
             return df
+        import pyarrow.compute as pc
+
         ids = self.read_manifest().get("run_ids") if current_only else None
-        if ids is not None and "run_id" in df:
-            df = df[df["run_id"].isin(set(ids))].reset_index(drop=True)
-        return df
+        current = set(ids) if ids is not None else None
+
+        def read(live):
+            # each part's rows: those it holds the latest row of, of runs the study holds now
+            # (filtered in Arrow, and only where a row drops out)
+            chosen = self._chosen(live)
+            frames = []
+            for k in sorted(live):
+                e = live[k]
+                if not e.get("summary"):
+                    continue
+                rel = f"summary.parquet/{e['summary']}"
+                t = self._read_part(rel, columns, info=e["files"].get(rel))
+                if "run_id" in t.column_names:
+                    listed = e.get("ids", [])
+                    keep = [r for r in listed if chosen.get(r) == k and (current is None or r in current)]
+                    if len(keep) != len(listed) or t.num_rows != len(listed):
+                        t = t.filter(pc.is_in(t.column("run_id"), value_set=pa.array(keep, pa.string())))
+                frames.append(t.to_pandas())
+            return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+        return self._snapshot(read)
 
     def read_histories(self, run_ids=None):
         """Histories of ``run_ids`` (all when None), from the batch that holds each run's row."""
@@ -628,6 +637,24 @@ class Store:
                 continue
             self.commit(keep_s, keep_h if keep_s is not None else None, meta, replaces=[k])
             self._remove_entry_files(e)
+        self._checkpoint()
+
+    def _checkpoint(self):
+        """Rewrite the journal as its live batches alone (in one atomic step), once it also holds
+        superseded lines: every commit reads the whole journal, and a study run again with
+        ``--force`` would otherwise add all its runs' ids to it each time.  A first line
+        ``{"op": "checkpoint", "batch": K}`` keeps the largest batch number written, so numbers
+        are never reused; readers see the same live batches before and after."""
+        entries = self.journal()
+        live = self.live()
+        kept = [e for k, e in sorted(live.items()) if e.get("summary") or e.get("histories")]
+        if len(entries) <= len(kept) + 1:
+            return
+        top = max((e.get("batch", -1) for e in entries), default=-1)
+        head = {"op": "checkpoint", "batch": top, "ids": [], "replaces": [],
+                "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        lines = [json.dumps(e, separators=(",", ":")) for e in [head] + kept]
+        atomic_write_bytes(self.journal_path, ("\n".join(lines) + "\n").encode())
 
     # -- manifest -----------------------------------------------------------------------
     def write_manifest(self, manifest: dict):
