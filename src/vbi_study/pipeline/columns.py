@@ -12,6 +12,8 @@ from __future__ import annotations
 import difflib
 import re
 
+import numpy as np
+
 from ..metrics import HISTORY_INFO, METRIC_INFO
 from ..simulation import SolverSettings
 from ..track import RandomProfile
@@ -257,10 +259,14 @@ def split_warnings(text) -> list[str]:
 def warning_counts(df) -> dict:
     """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column, where the kind
     is the warning class stored before each message (``ResolutionWarning: ...``)."""
+    import pandas as pd
+
     out: dict = {}
     if df.empty or "warnings" not in df:
         return out
-    for text in df["warnings"].fillna(""):
+    # each distinct text once, in the order of its first row (a sweep repeats a few texts)
+    codes, texts = pd.factorize(df["warnings"].fillna(""), sort=False)
+    for text, rows in zip(texts, np.bincount(codes, minlength=len(texts))):
         seen = set()
         for msg in split_warnings(text):
             head = msg.split(":", 1)[0]
@@ -269,7 +275,7 @@ def warning_counts(df) -> dict:
                 continue
             seen.add(kind)
             n, first = out.get(kind, (0, msg))
-            out[kind] = (n + 1, first)
+            out[kind] = (n + int(rows), first)
     return out
 
 

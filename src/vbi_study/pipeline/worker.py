@@ -307,13 +307,22 @@ def run_batch(items, histories: bool):
         flats = [where[rid][0] for rid in ids]
         scalars = [where[rid][1] for rid in ids]
         names = {}
-        for d in {id(f): f for f in flats}.values():
+        distinct = {id(f): f for f in flats}
+        for d in distinct.values():
             names.update(dict.fromkeys(d, 0))
         for d in scalars[:1] + [d for d in scalars[1:] if d.keys() != scalars[0].keys()]:
             names.update(dict.fromkeys(d, 1))
+        # the flattened sections are shared: each column from the distinct ones (a sweep whose
+        # grid varies only top-level values has one, and its columns are one value repeated)
+        shared = next(iter(distinct.values())) if len(distinct) == 1 else None
         for k, from_scalars in names.items():
             if k not in part.columns:
-                part.columns[k] = [d.get(k) for d in (scalars if from_scalars else flats)]
+                if from_scalars:
+                    part.columns[k] = [d.get(k) for d in scalars]
+                elif shared is not None:
+                    part.columns[k] = [shared.get(k)] * len(ids)
+                else:
+                    part.columns[k] = [d.get(k) for d in flats]
     return part
 
 
