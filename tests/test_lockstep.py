@@ -1,6 +1,7 @@
 """The lockstep kernel (:func:`vbi_study._kernel._march_lanes`: runs at their own speeds marched
-side by side, the run as the innermost index) against the one-run kernel on the same runs
-(``crossing_peaks(..., lockstep=False)``, itself held to the full-assembly reference in
+side by side, the run as the innermost index; sine modes and mode tables) against the one-run
+kernel on the same runs (``crossing_peaks(..., lockstep=False)``, itself held to the
+full-assembly reference in
 ``test_reference_equivalence.py``), and against ``simulate(...).peaks()`` on a sample of them.
 
 The two differ only in the order of floating-point operations (dense LU without row exchanges
@@ -12,8 +13,8 @@ lockstep kernel) every case but the moving forces fails (its largest column erro
 import numpy as np
 import pytest
 
-from vbi_study import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, Bridge, CosineDip, MovingForces, SolverSettings,
-                       Train, simulate)
+from vbi_study import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, Bridge, CosineDip, MovingForces,
+                       MultiSpanBridge, SolverSettings, Train, simulate)
 from vbi_study import _kernel, batch
 from vbi_study.batch import crossing_peaks
 from vbi_study.response import ALL_METRICS
@@ -47,6 +48,13 @@ CASES = {
     "random-track": (LOU_ZENG_2007_CAR, random_runs(20), 4, "wilson-theta"),
     "train": (TRAIN, _runs(20, irr=CosineDip(2e-3, 1.0, 7.0)), 4, "newmark"),
     "hslm-a1": (hslm_a("A1"), _runs(18, lo=40.0, hi=100.0, irr=None), 3, "wilson-theta"),
+    # mode tables: a continuous beam (20 + 25 + 20 m, 5 modes) and a chain (2 x 2 modes)
+    "continuous": (LOU_ZENG_2007_CAR, _runs(20, bridge=MultiSpanBridge(spans=(20.0, 25.0, 20.0), E=2.943e10, I=3.81,
+                                                                      mass=3.4e4, damping_ratio=0.02)), 5,
+                   "wilson-theta"),
+    "chain-newmark": (TRAIN, _runs(20, bridge=MultiSpanBridge(spans=(20.0, 24.0), E=2.943e10, I=3.81, mass=3.4e4,
+                                                               damping_ratio=0.02, continuity="simply-supported"),
+                                   irr=CosineDip(2e-3, 1.0, 27.0)), 2, "newmark"),
 }
 
 
@@ -118,15 +126,16 @@ def test_which_runs_go_in_lockstep():
     G = W + 5
     start = np.arange(G + 1, dtype=np.int64)
     start[-1] += 1  # the last group holds two runs (runs sharing a speed): never in lockstep
-    sine = np.full(G, _kernel.ShapeKind.SINE)
     gb = np.zeros(G, dtype=np.int64)
     gb[W + 3] = 1  # a lone group of another bridge: alone
     dt = np.full(G, 0.004)
-    blocks, used = batch._lane_blocks(start, sine, gb, dt, True)
+    blocks, used = batch._lane_blocks(start, gb, dt, True)
     assert used.tolist() == [W, 3]
     assert blocks[0].tolist() == list(range(W))
     assert blocks[1].tolist() == [W, W + 1, W + 2] + [W + 2] * (W - 3)
-    assert batch._lane_blocks(start, sine, gb, dt, False)[0].shape == (0, W)
-    table = sine.copy()
-    table[:] = _kernel.ShapeKind.MODE_TABLE
-    assert batch._lane_blocks(start, table, gb, dt, True)[0].shape == (0, W)
+    assert batch._lane_blocks(start, gb, dt, False)[0].shape == (0, W)
+    dt[W + 1] = 0.002  # another time step: its own block, of one, so alone
+    assert batch._lane_blocks(start, gb, dt, True)[1].tolist() == [W, 2]
+    # a mode count above LANE_MAX_MODES (or a car with bogie DOFs) runs alone
+    vehicle, runs, _, method = CASES["paper-n5"]
+    assert _blocks(vehicle, runs, _solver(_kernel.LANE_MAX_MODES + 1, method)) == 0

@@ -1229,6 +1229,9 @@ class LaneWork(NamedTuple):
     co: np.ndarray
     lane: np.ndarray  #: (12, LANES) per-run scalars
     blown: np.ndarray  #: (LANES,) bool
+    tph: np.ndarray  #: (1, n) one axle's tabulated phi (mode tables)
+    tdph: np.ndarray
+    tddph: np.ndarray
 
 
 @njit(cache=True, error_model="numpy")
@@ -1244,13 +1247,14 @@ def lanes_work(na, n, N, ncar, nsec, nspan):
                     z((na, L)), z((na, L)), z((na, L)), np.zeros(na, dtype=np.bool_), np.zeros(na, dtype=np.bool_),
                     np.zeros(max(ncar, 1), dtype=np.bool_), z(na), z(na),
                     z(na), z((1, 3, na)), z((n, nsec)), z((nspan, n)), z(nsec), z(nsec), z((max(ncar, 1), 4)),
-                    z((max(ncar, 1), 4)), z(n), z(n), z(na), z(na), z((12, L)), np.zeros(L, dtype=np.bool_))
+                    z((max(ncar, 1), 4)), z(n), z(n), z(na), z(na), z((12, L)), np.zeros(L, dtype=np.bool_),
+                    z((1, n)), z((1, n)), z((1, n)))
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST)
 def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out, linit, bridge, sections,
                  vehicle, lkind, lpar, tab, ltab_ptr, ltab_len, U0, V0, A0, full_out, pivot_min, pk, secmx, bad, w):
-    """:data:`LANES` runs that share the bridge (one simply supported span, sine modes), the
+    """:data:`LANES` runs that share the bridge (sine modes of one span, or mode tables), the
     vehicle (cars of two DOFs, or moving forces) and the time step, each at its own speed,
     acceleration, approach and surface, marched in lockstep: the same operations as
     :func:`_march` on one run, with every run's matrices of its own and the run as the innermost
@@ -1260,8 +1264,8 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
     ``l`` marches ``lnsteps[l]`` steps (the others carry on, unread) and its peaks go to
     ``pk[l]``.  ``w`` holds the work arrays (:func:`lanes_work`)."""
     method, p1, p2, dt = scheme.method, scheme.p1, scheme.p2, scheme.dt
-    L, kw, Mb, Cb, Kb = bridge.length, bridge.kw, bridge.Mb, bridge.Cb, bridge.Kb
-    mt_meta, mid_phi, mid_m = bridge.mt_meta, bridge.mid_phi, bridge.mid_m
+    shape, L, kw, Mb, Cb, Kb = bridge.shape, bridge.length, bridge.kw, bridge.Mb, bridge.Cb, bridge.Kb
+    mt_meta, mt_geom, mt_val, mid_phi, mid_m = bridge.mt_meta, bridge.mt_geom, bridge.mt_val, bridge.mid_phi, bridge.mid_m
     sec_x, sec_phi = sections.x, sections.phi
     offs, P, Mw, Cs, Ks = vehicle.offs, vehicle.P, vehicle.Mw, vehicle.Cs, vehicle.Ks
     pptr, pidx, adof, KG2, CG2 = vehicle.pptr, vehicle.pidx, vehicle.adof, vehicle.KG2, vehicle.CG2
@@ -1271,7 +1275,7 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
     R, x, p, q, Rm = w.R, w.x, w.p, w.q, w.Rm
     r, r1, r2, wp, wq, wq1, w0, w1, w2, act = w.r, w.r1, w.r2, w.wp, w.wq, w.wq1, w.w0, w.w1, w.w2, w.act
     rs, r1s, r2s, actl, anyact = w.rs, w.r1s, w.r2s, w.actl, w.anyact
-    acar, blown, rr0 = w.acar, w.blown, w.rr0
+    acar, blown, rr0, tph, tdph, tddph = w.acar, w.blown, w.rr0, w.tph, w.tdph, w.tddph
     phiT, pmx, dy, da, Dl, Dm, Dg, kw2, so, co = w.phiT, w.pmx, w.dy, w.da, w.Dl, w.Dm, w.Dg, w.kw2, w.so, w.co
     ss, cs, sl, vl, col, fl, sj, cj, s1, c1, t1, t2 = (w.lane[0], w.lane[1], w.lane[2], w.lane[3], w.lane[4],
                                                     w.lane[5], w.lane[6], w.lane[7], w.lane[8], w.lane[9],
@@ -1371,8 +1375,9 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
                     te = (k - lk_entry[l]) * dt + dt
                 sl[l] = lv0[l] * te + 0.5 * lacc[l] * te * te
                 vl[l] = lv0[l] + lacc[l] * te
-                ss[l] = np.sin(kw[0] * sl[l])
-                cs[l] = np.cos(kw[0] * sl[l])
+                if shape == ShapeKind.SINE:
+                    ss[l] = np.sin(kw[0] * sl[l])
+                    cs[l] = np.cos(kw[0] * sl[l])
             # ---- mode shapes at the axles, zero where an axle is off the span ------------------
             for ia in range(lo, hi):
                 a = ia if full else pidx[ia]
@@ -1384,6 +1389,19 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
                     on = on or m > 0.0
                 anyact[a] = on
                 if not on:
+                    continue
+                if shape != ShapeKind.SINE:  # a mode table: run by run, the modes of the axle's span
+                    for l in range(LANES):
+                        jl = jh = 0
+                        if actl[a, l] > 0.0:
+                            sp = _table_shapes(mt_meta, mt_geom, mt_val, nspan, sl[l] - offs[a], n, tph, tdph,
+                                               tddph, 0)
+                            jl, jh = mt_meta[sp, MT_JLO], mt_meta[sp, MT_JHI]
+                        for j in range(n):
+                            inside = jl <= j < jh
+                            phi[a, j, l] = tph[0, j] if inside else 0.0
+                            dphi[a, j, l] = tdph[0, j] if inside else 0.0
+                            ddphi[a, j, l] = tddph[0, j] if inside else 0.0
                     continue
                 for l in range(LANES):
                     s1[l] = ss[l] * co[a] - cs[l] * so[a]
@@ -1685,8 +1703,8 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
     run axis on ``kind, par, tab_ptr, tab_len`` (``tab`` shared, no samples).  Runs with
     ``crossings.init[g]`` start from the state ``U0, V0, A0[run]``; ``out[run]`` receives the peaks.
 
-    ``lanes`` (B, :data:`LANES`) lists blocks of one-run groups that share the bridge (one
-    simply supported span) and the time step, for a vehicle of two-DOF cars or moving forces:
+    ``lanes`` (B, :data:`LANES`) lists blocks of one-run groups that share the bridge and the
+    time step, for a vehicle of two-DOF cars or moving forces:
     block ``b`` is marched in lockstep by :func:`_march_lanes` (its first ``lanes_used[b]``
     entries; the rest repeat one of them and are discarded).  A run whose factorisation there
     would have needed a row exchange is marched again, alone, by :func:`integrate`."""

@@ -81,18 +81,18 @@ def _plan_speeds(arr, length, bridge, speeds, solver):
     return t_cross, after, car_in * (1.0 - slack), car_out * (1.0 + slack)
 
 
-def _lane_blocks(start, shape, gb, dt, cars_ok):
+def _lane_blocks(start, gb, dt, cars_ok):
     """Blocks of :data:`~vbi_study._kernel.LANES` one-run groups for the lockstep kernel: groups
-    of one run on one simply supported span (sine modes), the same bridge and time step, in their
-    order (by speed), where ``cars_ok`` (at most :data:`~vbi_study._kernel.LANE_MAX_MODES` modes,
-    every car of two DOFs or moving forces).  A block of fewer than
+    of one run on the same bridge with the same time step, in their order (by speed), where
+    ``cars_ok`` (at most :data:`~vbi_study._kernel.LANE_MAX_MODES` modal coordinates, every car of
+    two DOFs or moving forces).  A block of fewer than
     two runs is left to the one-run kernel; a short last block repeats its last group.  Returns
     ``(blocks (B, LANES) int64, used (B,) int64)``."""
     W = _kernel.LANES
     none = np.zeros((0, W), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    if not cars_ok or shape.size == 0:
+    if not cars_ok or gb.size == 0:
         return none
-    elig = np.flatnonzero((np.diff(start) == 1) & (shape == _kernel.ShapeKind.SINE))
+    elig = np.flatnonzero(np.diff(start) == 1)
     if len(elig) < 2:
         return none
     elig = elig[np.lexsort((elig, dt[elig], gb[elig]))]
@@ -249,7 +249,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     tab = np.ascontiguousarray(np.concatenate(tables)) if len(tables) > 1 else tables[0]
     out = np.empty((M, _kernel.N_PEAKS))
     method, p1, p2 = method_code(solver)
-    lanes, used = _lane_blocks(start, shape, gb, dtv[first], lockstep and nb <= _kernel.LANE_MAX_MODES
+    lanes, used = _lane_blocks(start, gb, dtv[first], lockstep and nb <= _kernel.LANE_MAX_MODES
                                and (ncar == 0 or bool(np.all(arr["csize"] == 2))))
     t0 = time.perf_counter()
     _kernel.batch_peaks(_kernel.Scheme(method, p1, p2, dtv[first]), start,

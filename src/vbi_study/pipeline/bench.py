@@ -143,8 +143,10 @@ def multispan_cost(modes: int, count: int, repeats: int):
     """Kernel seconds per step and per run (single 20 m span, the same three times as one
     continuous beam, and as a chain of three simply supported spans) on ``count`` runs of the
     paper car at their own speeds (20-40 m/s, 1 mm / 3 m dip at 10 m, dt = 0.002 s, tail 0.3 s),
-    through :func:`vbi_study.batch.crossing_peaks` (:func:`~vbi_study.batch.kernel_seconds`).
-    Returns ``{name: (per-step seconds per repeat, steps per run)}``."""
+    through :func:`vbi_study.batch.crossing_peaks` (:func:`~vbi_study.batch.kernel_seconds`), on
+    the one-run kernel for all three (the lockstep kernel takes single spans only: comparing it with
+    the others would measure the two kernels, not the bridges).  Returns ``{name: (per-step seconds
+    per repeat, steps per run)}``."""
     from ..batch import kernel_seconds
     from ..irregularity import CosineDip
     from ..presets import LOU_ZENG_2007_BRIDGE as br, LOU_ZENG_2007_CAR as car
@@ -162,12 +164,12 @@ def multispan_cost(modes: int, count: int, repeats: int):
     out = {}
     for name, bridge in bridges.items():
         runs = [(bridge, float(v), 0.0, dip, None) for v in np.linspace(20.0, 40.0, count)]
-        crossing_peaks(car, runs[:2], solver, extended=True)  # compile / load the cache
+        crossing_peaks(car, runs[:2], solver, extended=True, lockstep=False)  # compile / load the cache
         per_step, steps = [], []
         for _ in range(repeats):
             steps.clear()
             t0 = kernel_seconds()
-            crossing_peaks(car, runs, solver, extended=True, steps=steps)
+            crossing_peaks(car, runs, solver, extended=True, steps=steps, lockstep=False)
             per_step.append((kernel_seconds() - t0) / sum(steps))
         out[name] = (np.array(per_step), sum(steps) / len(runs))
     return out
@@ -352,7 +354,9 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
               f"`vbi_study.batch.crossing_peaks` on {count} runs of the paper car at their own speeds (20-40 m/s), "
               "1 mm / 3 m dip, dt = 0.002 s, tail 0.3 s: the paper's 20 m span (sine modes), three such spans as "
               "one continuous beam (the lowest n modes of the beam) and as a chain of simply supported spans "
-              "(n modes per span), time inside the compiled kernel (`kernel_seconds`). Continuous: per step "
+              "(n modes per span), time inside the compiled kernel (`kernel_seconds`), the one-run kernel on all "
+              "three (`lockstep=False`: the lockstep kernel of the sections above takes single spans only, so "
+              "comparing it with the others would measure the two kernels, not the bridges). Continuous: per step "
               "against the single span (same modes, same work per step). Chain: its time per run over "
               f"the {MULTISPAN_SPANS} spans it crosses against one single-span run (per span crossed), and "
               "per step for reference.", "",
