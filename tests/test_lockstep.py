@@ -71,33 +71,28 @@ def _scaled_error(a, b):
     return np.max(d, axis=0) / np.where(scale > 0, scale, 1.0)
 
 
-def _blocks(vehicle, runs, solver):
-    """How many runs the lockstep kernel takes (so that no case here passes on the one-run path)."""
-    seen = []
-    real = batch._lane_blocks
-
-    def spy(*args):
-        out = real(*args)
-        seen.append(int(out[1].sum()))
-        return out
-
-    batch._lane_blocks = spy
-    try:
-        crossing_peaks(vehicle, runs, solver, extended=True)
-    finally:
-        batch._lane_blocks = real
-    return sum(seen)
+def _blocks(vehicle, runs, solver, extended=True):
+    """``(runs kept from the lockstep kernel, runs it sent back)`` of one call (so that no case
+    here passes on the one-run path)."""
+    before = batch.lockstep_counts()
+    crossing_peaks(vehicle, runs, solver, extended=extended)
+    after = batch.lockstep_counts()
+    return after[0] - before[0], after[1] - before[1]
 
 
+@pytest.mark.parametrize("extended", [True, False])  # False: Wilson's output level for wheelset 1 only
 @pytest.mark.parametrize("case", CASES)
-def test_lockstep_equals_the_one_run_kernel(case):
+def test_lockstep_equals_the_one_run_kernel(case, extended):
     vehicle, runs, modes, method = CASES[case]
     s = _solver(modes, method)
-    fast = crossing_peaks(vehicle, runs, s, extended=True)
-    one = crossing_peaks(vehicle, runs, s, extended=True, lockstep=False)
+    fast = crossing_peaks(vehicle, runs, s, extended=extended)
+    one = crossing_peaks(vehicle, runs, s, extended=extended, lockstep=False)
     err = _scaled_error(fast, one)
-    assert np.max(err) < TOL, dict(zip(ALL_METRICS, err))
-    assert _blocks(vehicle, runs, s) >= len(runs) - 2  # all but a leftover single run or two
+    assert np.max(err) < TOL, err
+    kept, back = _blocks(vehicle, runs, s, extended)
+    assert back == 0 and kept >= len(runs) - 1  # all but a leftover single run
+    if not extended:
+        return
     for i in (0, len(runs) // 2, len(runs) - 1):  # and against simulate, run by run
         br, v, a, irr, dt = runs[i]
         ref = simulate(vehicle, br, v, acceleration=a, irregularity=irr, check_resolution=False,
@@ -118,6 +113,7 @@ def test_a_run_whose_pivot_fails_is_marched_again_alone(monkeypatch):
     assert not np.array_equal(crossing_peaks(vehicle, runs, s, extended=True), one, equal_nan=True)
     monkeypatch.setattr(_kernel, "LANE_PIVOT_MIN", np.inf)
     assert np.array_equal(crossing_peaks(vehicle, runs, s, extended=True), one, equal_nan=True)
+    assert _blocks(vehicle, runs, s) == (0, len(runs))  # every run offered, every one sent back
 
 
 def test_which_runs_go_in_lockstep():
@@ -138,4 +134,4 @@ def test_which_runs_go_in_lockstep():
     assert batch._lane_blocks(start, gb, dt, True)[1].tolist() == [W, 2]
     # a mode count above LANE_MAX_MODES (or a car with bogie DOFs) runs alone
     vehicle, runs, _, method = CASES["paper-n5"]
-    assert _blocks(vehicle, runs, _solver(_kernel.LANE_MAX_MODES + 1, method)) == 0
+    assert _blocks(vehicle, runs, _solver(_kernel.LANE_MAX_MODES + 1, method)) == (0, 0)

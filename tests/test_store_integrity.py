@@ -342,6 +342,26 @@ def test_force_keeps_other_versions_rows(tmp_path):
     assert sorted(direct_rows(out / "fv")["speed"]) == [10.0, 20.0, 30.0]
 
 
+def test_a_torn_journal_line_does_not_swallow_the_next_batch(tmp_path):
+    """A crash mid-append leaves a last line without its newline; the next batch's line must not
+    be written onto it (the two would read as one unreadable line, the batch would not be listed
+    and the next run's cleanup would delete its part)."""
+    import pyarrow as pa
+
+    st = Store(tmp_path / "torn")
+    st.lock()
+    try:
+        row = lambda rid: pa.table({"run_id": [rid], "status": ["ok"], "x": [1.0]})  # noqa: E731
+        st.commit(row("a"), None, {})
+        with open(st.journal_path, "ab") as f:
+            f.write(b'{"op":"add","batch":1,"summ')  # torn
+        st.commit(row("b"), None, {})
+        assert st.finished_ids() == {"a", "b"}
+        assert st.cleanup() == [] and len(direct_rows(tmp_path / "torn")) == 2
+        assert sorted(st.read_summary(current_only=False)["run_id"]) == ["a", "b"]
+    finally:
+        st.unlock()
+
 def test_runs_again_with_force_keep_the_journal_to_the_live_batches(tmp_path):
     """Each ``--force`` run supersedes every row; compaction then rewrites the journal as the live
     batches alone behind one checkpoint line, so it stays the same size run after run (it grew by

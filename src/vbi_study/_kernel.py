@@ -1501,7 +1501,10 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
                         for l in range(LANES):
                             col[l] = max(col[l], abs(E[i, kc, l]))
                     for l in range(LANES):
-                        if not abs(E[kc, kc, l]) >= pivot_min * col[l]:
+                        # (a run that has ended, or the unused initial solve of a run given its
+                        # start state, is not judged)
+                        if (not (abs(E[kc, kc, l]) >= pivot_min * col[l] and abs(E[kc, kc, l]) > 0.0)
+                                and k < lnsteps[l] and not (k < 0 and linit[l])):
                             bad[l] = True
                         fl[l] = 1.0 / E[kc, kc, l]
                     for i in range(kc + 1, n):
@@ -1706,8 +1709,9 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
     ``lanes`` (B, :data:`LANES`) lists blocks of one-run groups that share the bridge and the
     time step, for a vehicle of two-DOF cars or moving forces:
     block ``b`` is marched in lockstep by :func:`_march_lanes` (its first ``lanes_used[b]``
-    entries; the rest repeat one of them and are discarded).  A run whose factorisation there
-    would have needed a row exchange is marched again, alone, by :func:`integrate`."""
+    entries; the rest repeat one of them and are discarded).  A run whose pivot there is zero or
+    below ``pivot_min`` of the largest entry under it in its column is marched again, alone, by
+    :func:`integrate`.  Returns ``(runs kept from lockstep, runs marched again)``."""
     n = bridges.kw.shape[1]
     N = U0.shape[1]  # the cars' DOFs and the modes
     na = vehicle.offs.shape[0]
@@ -1722,6 +1726,7 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
     dummy = np.zeros((1, 3, na))
     cr, bm, sc, sf = crossings, bridges, sections, surfaces
     laned = np.zeros(G, dtype=np.bool_)
+    counts = np.zeros(2, dtype=np.int64)
     B = lanes.shape[0]
     if B > 0:
         ncar = vehicle.cdof.shape[0]
@@ -1757,6 +1762,9 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
                 if not bad[l]:  # else marched again below
                     laned[g] = True
                     out[group_start[g]] = pk[l]
+                    counts[0] += 1
+                else:
+                    counts[1] += 1
     for g in range(G):
         if laned[g]:
             continue
@@ -1776,3 +1784,4 @@ def batch_peaks(scheme, group_start, crossings, bridges, sections, vehicle, surf
                   Sections(sc.x[g], sc.phi[g]), vehicle,
                   Surfaces(sf.kind[i:j], sf.par[i:j], dummy, dummy, sf.tab, sf.tab_ptr[i:j], sf.tab_len[i:j]),
                   State(U[:m], V[:m], A[:m], Q[:m], out[i:j]), False, all_axles)
+    return counts

@@ -25,12 +25,22 @@ from .vehicles import GRAVITY
 
 
 _KERNEL_SECONDS = [0.0]
+_LOCKSTEP = np.zeros(2, dtype=np.int64)
+#: Largest number of modal coordinates of the runs marched in lockstep (runs at their own speeds
+#: side by side); more run one at a time
+LOCKSTEP_MAX_MODES = _kernel.LANE_MAX_MODES
 
 
 def kernel_seconds() -> float:
     """Seconds this process has spent inside the compiled kernel through :func:`crossing_peaks`
     (read it before and after a call to time the kernel alone)."""
     return _KERNEL_SECONDS[0]
+
+
+def lockstep_counts() -> tuple[int, int]:
+    """Runs this process has marched in lockstep (:func:`vbi_study._kernel._march_lanes`) through
+    :func:`crossing_peaks`, and runs sent back from it to the one-run kernel (a failed pivot)."""
+    return int(_LOCKSTEP[0]), int(_LOCKSTEP[1])
 
 
 def supports(irregularity) -> bool:
@@ -251,15 +261,15 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     method, p1, p2 = method_code(solver)
     lanes, used = _lane_blocks(start, gb, dtv[first], lockstep and nb <= _kernel.LANE_MAX_MODES
                                and (ncar == 0 or bool(np.all(arr["csize"] == 2))))
+    crossings = _kernel.Crossing(nsteps[first], k_entry[first], speed[first], acc[first], t_cross[first],
+                                 np.ascontiguousarray(car_in[first]), np.ascontiguousarray(car_out[first]),
+                                 init[first])
+    modes = _kernel.ModeData(shape, L, kw, Mb, Cb, Kb, mt_meta, mt_geom, mt_val, mid_phi, mid_m)
+    surfaces = _kernel.Surfaces(kind[order], par[order], None, None, tab, tab_ptr[order], tab_len[order])
     t0 = time.perf_counter()
-    _kernel.batch_peaks(_kernel.Scheme(method, p1, p2, dtv[first]), start,
-                        _kernel.Crossing(nsteps[first], k_entry[first], speed[first], acc[first], t_cross[first],
-                                         np.ascontiguousarray(car_in[first]), np.ascontiguousarray(car_out[first]),
-                                         init[first]),
-                        _kernel.ModeData(shape, L, kw, Mb, Cb, Kb, mt_meta, mt_geom, mt_val, mid_phi, mid_m),
-                        _kernel.Sections(sec_x, sec_phi), arr["kernel"],
-                        _kernel.Surfaces(kind[order], par[order], None, None, tab, tab_ptr[order], tab_len[order]),
-                        U0[order], V0[order], A0[order], out, extended, lanes, used, _kernel.LANE_PIVOT_MIN)
+    _LOCKSTEP[:] += _kernel.batch_peaks(_kernel.Scheme(method, p1, p2, dtv[first]), start, crossings, modes,
+                                        _kernel.Sections(sec_x, sec_phi), arr["kernel"], surfaces, U0[order],
+                                        V0[order], A0[order], out, extended, lanes, used, _kernel.LANE_PIVOT_MIN)
     _KERNEL_SECONDS[0] += time.perf_counter() - t0
     result = np.empty_like(out)
     result[order] = out

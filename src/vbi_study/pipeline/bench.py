@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import (LOU_ZENG_2007_BRIDGE, LOU_ZENG_2007_CAR, CosineDip, SolverSettings, Train,
                 __version__, simulate)
-from ..batch import crossing_peaks
+from ..batch import LOCKSTEP_MAX_MODES, crossing_peaks
 from ..reference import simulate_reference
 from ..response import ALL_METRICS
 
@@ -144,8 +144,9 @@ def multispan_cost(modes: int, count: int, repeats: int):
     continuous beam, and as a chain of three simply supported spans) on ``count`` runs of the
     paper car at their own speeds (20-40 m/s, 1 mm / 3 m dip at 10 m, dt = 0.002 s, tail 0.3 s),
     through :func:`vbi_study.batch.crossing_peaks` (:func:`~vbi_study.batch.kernel_seconds`), on
-    the one-run kernel for all three (the lockstep kernel takes single spans only: comparing it with
-    the others would measure the two kernels, not the bridges).  Returns ``{name: (per-step seconds
+    the one-run kernel for all three (the lockstep kernel takes at most
+    :data:`~vbi_study.batch.LOCKSTEP_MAX_MODES` modal coordinates, which a chain of three spans exceeds
+    from n = 3: comparing across the two kernels would measure the kernels, not the bridges).  Returns ``{name: (per-step seconds
     per repeat, steps per run)}``."""
     from ..batch import kernel_seconds
     from ..irregularity import CosineDip
@@ -355,8 +356,9 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
               "1 mm / 3 m dip, dt = 0.002 s, tail 0.3 s: the paper's 20 m span (sine modes), three such spans as "
               "one continuous beam (the lowest n modes of the beam) and as a chain of simply supported spans "
               "(n modes per span), time inside the compiled kernel (`kernel_seconds`), the one-run kernel on all "
-              "three (`lockstep=False`: the lockstep kernel of the sections above takes single spans only, so "
-              "comparing it with the others would measure the two kernels, not the bridges). Continuous: per step "
+              "three (`lockstep=False`: the lockstep kernel of the sections above takes at most "
+              f"{LOCKSTEP_MAX_MODES} modal coordinates, which the chain exceeds from n = 3, so comparing across the "
+              "two kernels would measure the kernels, not the bridges). Continuous: per step "
               "against the single span (same modes, same work per step). Chain: its time per run over "
               f"the {MULTISPAN_SPANS} spans it crosses against one single-span run (per span crossed), and "
               "per step for reference.", "",

@@ -148,29 +148,6 @@ def _pending(cases_fn, done, grid_cols):
     return seen, sorted(columns), n_pending
 
 
-class _Background:
-    """``fn(*args)`` in a daemon thread; :meth:`result` waits for it and re-raises its error."""
-
-    def __init__(self, fn, *args):
-        import threading
-
-        self._out = self._exc = None
-        self._thread = threading.Thread(target=self._run, args=(fn, args), daemon=True)
-        self._thread.start()
-
-    def _run(self, fn, args):
-        try:
-            self._out = fn(*args)
-        except BaseException as exc:
-            self._exc = exc
-
-    def result(self):
-        self._thread.join()
-        if self._exc is not None:
-            raise self._exc
-        return self._out
-
-
 def _pool(jobs, n_pending, batch_size, backend):
     """``(workers, batch size)``: all cores by default, about four batches per worker (at most
     2000 runs each), one worker for a small study (it starts faster and stores in grid order)."""
@@ -237,44 +214,20 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
     t_start = time.perf_counter()
     done = set() if force and cases is None else store.finished_ids(need_histories=study.histories)
     grid_cols = [column_name(k) for k in study.grid_keys()]
+    seen, columns, n_pending = _pending(cases_fn, done, grid_cols)
+    outcome = Outcome(total=len(seen), skipped=len(seen) - n_pending)
+
     meta = provenance(study)
-    outcome = Outcome(total=0, skipped=0)
-    ready: dict = {}
-
-    def prepare(found):
-        """The pass over every run (ids, summary columns, pending count) -> counts and the
-        manifest, written before any batch is stored."""
-        seen, columns, n_pending = found
-        outcome.total, outcome.skipped = len(seen), len(seen) - n_pending
-        current = set(seen)
-        if cases is not None:  # runs added to the study (refinement) keep the earlier ones current
-            current |= set(store.read_manifest().get("run_ids", []))
-        manifest = dict(meta, status="running", out=str(store.root), grid_columns=grid_cols,
-                        metrics=list(ALL_METRICS), run_ids=sorted(current), pid=os.getpid(),
-                        backend=backend, repaired=list(repaired))
-        try:
-            store.write_manifest(manifest)
-        except OSError as exc:
-            raise StoreError(f"cannot write {store.manifest_path}: {exc.strerror or exc}") from None
-        ready.update(columns=columns, current=current, manifest=manifest, n_pending=n_pending)
-
-    # With nothing stored to skip (a new store, or --force) every run of the grid is pending:
-    # the pass runs in a thread beside the first batches (it costs as much as the kernel of a
-    # small-n run) and the pool is sized from the grid's run count; else it runs first.
-    background = None
-    if cases is None and not done:
-        background = _Background(_pending, cases_fn, done, grid_cols)
-        n_pending = study.n_runs
-    else:
-        prepare(_pending(cases_fn, done, grid_cols))
-        n_pending = ready["n_pending"]
-
-    def ensure_ready():
-        if not ready:
-            prepare(background.result())
-            bar.total = ready["n_pending"]
-            bar.refresh()
-
+    current = set(seen)
+    if cases is not None:  # runs added to the study (refinement) keep the earlier ones current
+        current |= set(store.read_manifest().get("run_ids", []))
+    manifest = dict(meta, status="running", out=str(store.root), grid_columns=grid_cols,
+                    metrics=list(ALL_METRICS), run_ids=sorted(current), pid=os.getpid(),
+                    backend=backend, repaired=list(repaired))
+    try:
+        store.write_manifest(manifest)
+    except OSError as exc:
+        raise StoreError(f"cannot write {store.manifest_path}: {exc.strerror or exc}") from None
     n_jobs, batch_size = _pool(jobs, n_pending, batch_size, backend)
 
     signals = _Interrupts()
@@ -283,8 +236,7 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
     error = None
 
     def store_batch(result):
-        ensure_ready()
-        table, hist = summary_table(result, ready["columns"])
+        table, hist = summary_table(result, columns)
         try:
             store.commit(table, hist, meta)
         except OSError as exc:
@@ -309,8 +261,7 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
         if engine is not None:
             (engine.abort if outcome.interrupted or error else engine.close)()
         bar.close()
-        ensure_ready()
-        _finish(store, meta, ready["manifest"], outcome, ready["current"], error, t_start)
+        _finish(store, meta, manifest, outcome, current, error, t_start)
     if error is not None:
         raise error
     if study.refine and cases is None and not outcome.interrupted:

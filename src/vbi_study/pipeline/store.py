@@ -328,8 +328,13 @@ class Store:
     def _append_journal(self, entry: dict):
         line = (json.dumps(entry, separators=(",", ":")) + "\n").encode()
         new = not self.journal_path.exists()
-        fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        fd = os.open(self.journal_path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
         try:
+            size = os.fstat(fd).st_size
+            if size and os.pread(fd, 1, size - 1) != b"\n":
+                # a torn last line (a crash mid-append): end it, so that it stays one unreadable
+                # line instead of swallowing this one (whose part would then be cleaned up as unlisted)
+                line = b"\n" + line
             os.write(fd, line)
             os.fsync(fd)
         finally:
@@ -548,12 +553,14 @@ class Store:
                     continue
                 rel = f"summary.parquet/{e['summary']}"
                 t = self._read_part(rel, columns, info=e["files"].get(rel))
+                df = t.to_pandas()  # before filtering: a column's dtype does not depend on which rows drop
                 if "run_id" in t.column_names:
                     listed = e.get("ids", [])
                     keep = [r for r in listed if chosen.get(r) == k and (current is None or r in current)]
                     if len(keep) != len(listed) or t.num_rows != len(listed):
-                        t = t.filter(pc.is_in(t.column("run_id"), value_set=pa.array(keep, pa.string())))
-                frames.append(t.to_pandas())
+                        mask = pc.is_in(t.column("run_id"), value_set=pa.array(keep, pa.string()))
+                        df = df[mask.to_numpy(zero_copy_only=False)]
+                frames.append(df)
             return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
         return self._snapshot(read)
 
