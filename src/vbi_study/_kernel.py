@@ -1166,16 +1166,17 @@ def _finish_peaks(peaks, ir, secmx, sec_x, blown):
                 break
 
 
-#: Runs marched in lockstep by :func:`_march_lanes` (the innermost, contiguous axis of its arrays)
+#: Runs marched in lockstep by :func:`_march_lanes` (the innermost axis of its arrays; 4 / 8 / 16 / 32
+#: gave 180 / 166 / 144 / 139 us per run at n = 5, and more lanes pad small studies more)
 LANES = 16
-#: Largest number of modes marched in lockstep: its modal block is factorised densely, where the
+#: Largest number of modal coordinates marched in lockstep: its modal block is factorised densely, where the
 #: one-run kernel takes Woodbury's identity when fewer rank-1 terms than modes load it; for the
 #: paper's car (six terms) lockstep is 2.1x / 1.5x / 1.1x / 1.0x the one-run kernel at n = 1 / 6 /
 #: 8 / 10 (kernel time, 320 runs at their own speeds, dt = 0.005 s)
 LANE_MAX_MODES = 8
-#: Threshold of the lanes' LU without row exchanges: a pivot smaller than this fraction of the
-#: largest entry below it in its column (the one partial pivoting would take) sends the run back
-#: to the pivoting kernel (:func:`integrate`)
+#: Threshold of the lanes' LU without row exchanges: a pivot that is zero or smaller than this
+#: fraction of the largest entry below it in its column (the one partial pivoting would take)
+#: sends the run back to the pivoting kernel (:func:`integrate`)
 LANE_PIVOT_MIN = 0.5
 
 
@@ -1258,11 +1259,12 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
     vehicle (cars of two DOFs, or moving forces) and the time step, each at its own speed,
     acceleration, approach and surface, marched in lockstep: the same operations as
     :func:`_march` on one run, with every run's matrices of its own and the run as the innermost
-    (vectorised) index.  Axles off the span in one run have zero mode shapes there, so every run
+    index (loops of a constant :data:`LANES`, unrolled: the loop control and the branches are
+    shared by the runs).  Axles off the span in one run have zero mode shapes there, so every run
     follows one branch structure; the modal block is factorised densely without row exchanges
-    (``bad[l]`` is set where a pivot falls below ``pivot_min``, :data:`LANE_PIVOT_MIN`, of its column).  Run
-    ``l`` marches ``lnsteps[l]`` steps (the others carry on, unread) and its peaks go to
-    ``pk[l]``.  ``w`` holds the work arrays (:func:`lanes_work`)."""
+    (``bad[l]`` is set where a pivot is zero or below ``pivot_min``, :data:`LANE_PIVOT_MIN`, of the
+    largest entry under it).  Run ``l`` marches ``lnsteps[l]`` steps (the others carry on, unread)
+    and its peaks go to ``pk[l]``.  ``w`` holds the work arrays (:func:`lanes_work`)."""
     method, p1, p2, dt = scheme.method, scheme.p1, scheme.p2, scheme.dt
     shape, L, kw, Mb, Cb, Kb = bridge.shape, bridge.length, bridge.kw, bridge.Mb, bridge.Cb, bridge.Kb
     mt_meta, mt_geom, mt_val, mid_phi, mid_m = bridge.mt_meta, bridge.mt_geom, bridge.mt_val, bridge.mid_phi, bridge.mid_m

@@ -95,9 +95,8 @@ def _lane_blocks(start, gb, dt, cars_ok):
     """Blocks of :data:`~vbi_study._kernel.LANES` one-run groups for the lockstep kernel: groups
     of one run on the same bridge with the same time step, in their order (by speed), where
     ``cars_ok`` (at most :data:`~vbi_study._kernel.LANE_MAX_MODES` modal coordinates, every car of
-    two DOFs or moving forces).  A block of fewer than
-    two runs is left to the one-run kernel; a short last block repeats its last group.  Returns
-    ``(blocks (B, LANES) int64, used (B,) int64)``."""
+    two DOFs or moving forces).  A block of fewer than two runs is left to the one-run kernel; a
+    short last block repeats its last group.  Returns ``(blocks (B, LANES) int64, used (B,) int64)``."""
     W = _kernel.LANES
     none = np.zeros((0, W), dtype=np.int64), np.zeros(0, dtype=np.int64)
     if not cars_ok or gb.size == 0:
