@@ -346,6 +346,40 @@ def _advance(method, x, U, V, Acc, ir, i0, i1, N, dt, u1, u2, u3, a0, a2, a3, ga
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _coefficients(method, p1, p2, dt):
+    """The integrator's constants ``(theta, tau, a0, a1, cp2, cp3, cq2, cq3, gamma, a2, a3, u1,
+    u2, u3)``: the effective matrix is ``K + a0 M + a1 C`` at ``t + tau``, its right-hand side
+    ``M p + C q`` with ``p = a0 U + cp2 V + cp3 A`` and ``q = a1 U + cq2 V + cq3 A``; Wilson-theta
+    (``p1`` = theta) updates with ``u1..u3``, Newmark (``p1, p2`` = beta, gamma) with ``a2, a3``."""
+    if method == Method.WILSON:
+        th = p1
+        tau = th * dt
+        a0 = 6.0 / (tau * tau)
+        a1c = 3.0 / tau
+        return (th, tau, a0, a1c, 2.0 * a1c, 2.0, 2.0, 0.5 * tau, 0.5, 0.0, 0.0,
+                6.0 / (th * tau * tau), 6.0 / (th * tau), 1.0 - 3.0 / th)
+    beta, gamma = p1, p2
+    a2 = 1.0 / (beta * dt)
+    a3 = 0.5 / beta - 1.0
+    return (1.0, dt, 1.0 / (beta * dt * dt), gamma / (beta * dt), a2, a3, gamma / beta - 1.0,
+            0.5 * dt * (gamma / beta - 2.0), gamma, a2, a3, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _inverse2(Kv2, Mv2, Cv2, c, ck, cm, cc, D, row):
+    """The inverse of car ``c``'s 2x2 block ``ck K + cm M + cc C``, entry (i, j) at ``D[c, i * row + j]``."""
+    d00 = ck * Kv2[c, 0, 0] + cm * Mv2[c, 0, 0] + cc * Cv2[c, 0, 0]
+    d01 = ck * Kv2[c, 0, 1] + cm * Mv2[c, 0, 1] + cc * Cv2[c, 0, 1]
+    d10 = ck * Kv2[c, 1, 0] + cm * Mv2[c, 1, 0] + cc * Cv2[c, 1, 0]
+    d11 = ck * Kv2[c, 1, 1] + cm * Mv2[c, 1, 1] + cc * Cv2[c, 1, 1]
+    det = d00 * d11 - d01 * d10
+    D[c, 0] = d11 / det
+    D[c, 1] = -d01 / det
+    D[c, row] = -d10 / det
+    D[c, row + 1] = d00 / det
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
 def _peaks(ir, i1, to, t_end, full, U, Acc, Q, peaks, P, act, adof, cdof, car_in, car_out, a1, n, nd,
            nmid, nspan, mt_meta, mid_phi, mid_m, spsec, pmx, phiT, dy, da, sec_x, secmx):
     """Raise the running peaks of run ``ir`` (columns :data:`PEAK_NAMES`) with its state in row
@@ -604,30 +638,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
             secmx[ir, isec] = 0.0
     t_end = t_cross * (1.0 + 1e-12)
 
-    if method == Method.WILSON:
-        th = p1
-        tau = th * dt
-        a0 = 6.0 / (tau * tau)
-        a1c = 3.0 / tau
-        cp2, cp3 = 2.0 * a1c, 2.0
-        cq2, cq3 = 2.0, 0.5 * tau
-        gamma = 0.5
-        a2 = 0.0
-        a3 = 0.0
-        u1 = 6.0 / (th * tau * tau)
-        u2 = 6.0 / (th * tau)
-        u3 = 1.0 - 3.0 / th
-    else:
-        beta, gamma = p1, p2
-        th = 1.0
-        tau = dt
-        a0 = 1.0 / (beta * dt * dt)
-        a1c = gamma / (beta * dt)
-        a2 = 1.0 / (beta * dt)
-        a3 = 0.5 / beta - 1.0
-        cp2, cp3 = a2, a3
-        cq2, cq3 = gamma / beta - 1.0, 0.5 * dt * (gamma / beta - 2.0)
-        u1 = u2 = u3 = 0.0
+    th, tau, a0, a1c, cp2, cp3, cq2, cq3, gamma, a2, a3, u1, u2, u3 = _coefficients(method, p1, p2, dt)
     dense = False
     kr = 0
     # approach steps whose every time level has all axles before the bridge: the bridge stays at
@@ -638,25 +649,9 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
     for c in range(ncar):
         sz = (cdof[c + 1] if c + 1 < ncar else nd) - cdof[c]
         if sz == 2:
-            d00 = Kv2[c, 0, 0] + a0 * Mv2[c, 0, 0] + a1c * Cv2[c, 0, 0]
-            d01 = Kv2[c, 0, 1] + a0 * Mv2[c, 0, 1] + a1c * Cv2[c, 0, 1]
-            d10 = Kv2[c, 1, 0] + a0 * Mv2[c, 1, 0] + a1c * Cv2[c, 1, 0]
-            d11 = Kv2[c, 1, 1] + a0 * Mv2[c, 1, 1] + a1c * Cv2[c, 1, 1]
-            det = d00 * d11 - d01 * d10
-            Dl[c, 0] = d11 / det
-            Dl[c, 1] = -d01 / det
-            Dl[c, dm] = -d10 / det
-            Dl[c, dm + 1] = d00 / det
             # the cars' inverses are constant: Dl at every step, Dm (mass only) at the initial state
-            d00 = 0.0 * Kv2[c, 0, 0] + 1.0 * Mv2[c, 0, 0] + 0.0 * Cv2[c, 0, 0]
-            d01 = 0.0 * Kv2[c, 0, 1] + 1.0 * Mv2[c, 0, 1] + 0.0 * Cv2[c, 0, 1]
-            d10 = 0.0 * Kv2[c, 1, 0] + 1.0 * Mv2[c, 1, 0] + 0.0 * Cv2[c, 1, 0]
-            d11 = 0.0 * Kv2[c, 1, 1] + 1.0 * Mv2[c, 1, 1] + 0.0 * Cv2[c, 1, 1]
-            det = d00 * d11 - d01 * d10
-            Dm[c, 0] = d11 / det
-            Dm[c, 1] = -d01 / det
-            Dm[c, dm] = -d10 / det
-            Dm[c, dm + 1] = d00 / det
+            _inverse2(Kv2, Mv2, Cv2, c, 1.0, a0, a1c, Dl, dm)
+            _inverse2(Kv2, Mv2, Cv2, c, 0.0, 1.0, 0.0, Dm, dm)
             continue
         # a larger block (bogies as DOFs): Gauss-Jordan with partial pivoting on [A | I]
         for which in range(2):
@@ -1314,42 +1309,10 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
         pk[l, P_DECK_ACC_AT] = np.nan
         for isec in range(nsec):
             secmx[l, isec] = 0.0
-    if method == Method.WILSON:
-        th = p1
-        tau = th * dt
-        a0 = 6.0 / (tau * tau)
-        a1c = 3.0 / tau
-        cp2, cp3 = 2.0 * a1c, 2.0
-        cq2, cq3 = 2.0, 0.5 * tau
-        gamma = 0.5
-        a2 = 0.0
-        a3 = 0.0
-        u1 = 6.0 / (th * tau * tau)
-        u2 = 6.0 / (th * tau)
-        u3 = 1.0 - 3.0 / th
-    else:
-        beta, gamma = p1, p2
-        tau = dt
-        a0 = 1.0 / (beta * dt * dt)
-        a1c = gamma / (beta * dt)
-        a2 = 1.0 / (beta * dt)
-        a3 = 0.5 / beta - 1.0
-        cp2, cp3 = a2, a3
-        cq2, cq3 = gamma / beta - 1.0, 0.5 * dt * (gamma / beta - 2.0)
-        u1 = u2 = u3 = 0.0
+    th, tau, a0, a1c, cp2, cp3, cq2, cq3, gamma, a2, a3, u1, u2, u3 = _coefficients(method, p1, p2, dt)
     for c in range(ncar):  # the cars' constant 2x2 inverses: Dl at every step, Dm at the initial state
-        for which in range(2):
-            ck_, cm_, cc_ = (1.0, a0, a1c) if which == 0 else (0.0, 1.0, 0.0)
-            d00 = ck_ * Kv2[c, 0, 0] + cm_ * Mv2[c, 0, 0] + cc_ * Cv2[c, 0, 0]
-            d01 = ck_ * Kv2[c, 0, 1] + cm_ * Mv2[c, 0, 1] + cc_ * Cv2[c, 0, 1]
-            d10 = ck_ * Kv2[c, 1, 0] + cm_ * Mv2[c, 1, 0] + cc_ * Cv2[c, 1, 0]
-            d11 = ck_ * Kv2[c, 1, 1] + cm_ * Mv2[c, 1, 1] + cc_ * Cv2[c, 1, 1]
-            det = d00 * d11 - d01 * d10
-            D = Dl if which == 0 else Dm
-            D[c, 0] = d11 / det
-            D[c, 1] = -d01 / det
-            D[c, 2] = -d10 / det
-            D[c, 3] = d00 / det
+        _inverse2(Kv2, Mv2, Cv2, c, 1.0, a0, a1c, Dl, 2)
+        _inverse2(Kv2, Mv2, Cv2, c, 0.0, 1.0, 0.0, Dm, 2)
     k = -1
     while k < kend:
         if k < 0:
