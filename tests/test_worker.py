@@ -157,5 +157,42 @@ def test_the_kernel_runs_columns_hold_what_each_run_s_row_would():
     names = dict.fromkeys(k for r in rows for k in r)
     assert set(cols) == set(names)
     for k in names:
-        assert cols[k] == [r.get(k) for r in rows], k
+        assert worker._column_list(cols[k]) == [r.get(k) for r in rows], k
     assert cols["bridge_span"] == [20.0, 25.0, 99.0, None, 25.0] and cols["tags"][0] == "[1, 2]"
+
+
+def test_the_kernel_runs_columns_of_a_uniform_batch_hold_what_each_run_s_row_would():
+    """The batches the expansion makes (every case with the same names, the same grid names)
+    take the column-wise path of ``worker._meta_columns``, which sends a column every run
+    shares as one value: each column, expanded, must equal the row path's, with a top-level
+    value over a flattened section's of that name and a grid column over both, sections shared
+    by some runs only, lists and None; and a column is one value only where every run holds it."""
+    from vbi_study.pipeline import worker
+
+    b1, b2, v = {"span": 20.0, "E": 1.0, "tags": [1]}, {"span": 25.0, "E": 1.0}, {"kind": "car", "m": 2.0}
+    zero, tags = 0.0, [1, 2]
+    metas = [({"vehicle": v, "bridge": b1, "speed": 20.0, "acc": zero, "bridge_E": 7.0, "tags": tags, "x": None},
+              {"speed": 20.0, "bridge_span": 1.0}),
+             ({"vehicle": v, "bridge": b2, "speed": 24.0, "acc": zero, "bridge_E": 7.0, "tags": tags, "x": None},
+              {"speed": 24.0, "bridge_span": 2.0}),
+             ({"vehicle": v, "bridge": b1, "speed": 26.0, "acc": zero, "bridge_E": 8.0, "tags": [3], "x": None},
+              {"speed": 26.0, "bridge_span": 3.0})]
+    memo = worker._Memo()
+    rows = []
+    for case, g in metas:  # the row path, run by run
+        flat, scalars = worker._meta_parts(case, g, memo)
+        rows.append({**flat, **scalars})
+    cols = {"speed": "kept"}  # a column already there stays
+    assert worker._meta_columns_uniform(cols, metas)
+    assert cols.pop("speed") == "kept"
+    names = dict.fromkeys(k for r in rows for k in r)
+    assert set(cols) == set(names) - {"speed"}
+    for k in set(cols):
+        assert worker._column_list(cols[k]) == [r.get(k) for r in rows], k
+    repeated = {k for k, c in cols.items() if isinstance(c, worker.Repeated)}
+    assert repeated == {"vehicle_kind", "vehicle_m", "acc", "x"}
+    assert cols["bridge_E"] == [7.0, 7.0, 8.0] and cols["bridge_tags"] == ["[1]", None, "[1]"]
+    assert cols["tags"] == ["[1, 2]", "[1, 2]", "[3]"] and cols["bridge_span"] == [1.0, 2.0, 3.0]
+    assert not worker._meta_columns_uniform({}, [metas[0], ({**metas[1][0], "y": 1.0}, metas[1][1])])
+    assert not worker._meta_columns_uniform({}, [metas[0], (metas[1][0], {"speed": 1.0})])
+    assert not worker._meta_columns_uniform({}, [metas[0], ({**metas[1][0], "bridge": 3.0}, metas[1][1])])

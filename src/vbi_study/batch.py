@@ -174,8 +174,6 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     solvers: dict = {}
     # ---- per-run plan, as columns ---------------------------------------------------------
     bridges: dict = {}
-    b_of = np.empty(M, dtype=np.int64)
-    speed, acc, dtv = np.empty(M), np.empty(M), np.empty(M)
     t_cross, nsteps = np.empty(M), np.empty(M, dtype=np.int64)
     k_entry = np.zeros(M, dtype=np.int64)
     car_in, car_out = np.empty((M, ncar)), np.empty((M, ncar))
@@ -194,6 +192,7 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
     bridge_at: dict = {}
     surface_at: dict = {}
     surface_ids: dict = {}
+    b_of, speed, acc, dtv = [], [], [], []  # (columns once the loop is done)
     for i, run in enumerate(runs):
         bridge, v, a, irr, dt = run[:5]
         approach = run[5] if len(run) > 5 else None
@@ -212,10 +211,15 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
         b = bridge_at.get(id(bridge))
         if b is None:
             b = bridge_at[id(bridge)] = bridges.setdefault(bridge, len(bridges))
-        b_of[i] = b
-        speed[i], acc[i], dtv[i] = v, a, dt
+        b_of.append(b)
+        speed.append(v)
+        acc.append(a)
+        dtv.append(dt)
         if starts_on if (a == 0.0 and approach is None) else _simple(irr, float(a), approach):
-            simple.setdefault((b, sid, dt), (irr, s, []))[2].append(i)
+            group = simple.get((b, sid, dt))
+            if group is None:
+                group = simple[(b, sid, dt)] = (irr, s, [])
+            group[2].append(i)
             continue
         plan = plan_run(vehicle, bridge, float(v), float(a), irr, s, gravity, approach)
         t_cross[i], nsteps[i], k_entry[i] = plan.timing.t_cross, plan.timing.nsteps, plan.timing.k_entry
@@ -230,6 +234,8 @@ def crossing_peaks(vehicle, runs, solver: SolverSettings, gravity: float = GRAVI
                 tables.append(table)
                 rows += table.shape[0]
             tab_ptr[i], tab_len[i] = table_at[key], table.shape[0]
+    b_of = np.array(b_of, dtype=np.int64)
+    speed, acc, dtv = (np.array(x, dtype=float) for x in (speed, acc, dtv))
     blist = list(bridges)
     for (b, sid, dt), (irr, s, members) in simple.items():
         bridge = blist[b]

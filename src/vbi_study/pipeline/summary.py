@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ..response import ALL_METRICS
-from .worker import Part, as_rows
+from .worker import Part, Repeated, as_rows
 
 
 #: columns stored as integers; every other number is stored as float64 so parts agree
@@ -75,6 +75,9 @@ def _column(name, values):
 
     if isinstance(values, np.ndarray):
         return pa.array(values)
+    if isinstance(values, Repeated):  # typed as a list of that value would be
+        one = _column(name, [values.value])
+        return None if one is None else pa.repeat(one[0], len(values)) if values.n else one.slice(0, 0)
     types = set(map(type, values))
     types.discard(type(None))
     if not types:

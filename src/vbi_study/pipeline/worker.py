@@ -8,6 +8,7 @@ and integrator (:func:`run_peaks_batch`), the rest one by one through :func:`vbi
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -114,7 +115,8 @@ def _batch_key(case, memo):
 
 class Part:
     """What a worker sends back for one batch: the runs of the batch kernel as columns (one
-    list per summary column), the others as ``(row, histories)`` pairs."""
+    list, array or :class:`Repeated` per summary column), the others as ``(row, histories)``
+    pairs."""
 
     def __init__(self, columns=None, rows=None):
         self.columns = columns or {}
@@ -122,6 +124,38 @@ class Part:
 
     def __len__(self):
         return len(self.columns.get("run_id", ())) + len(self.rows)
+
+
+class Repeated:
+    """A column holding one value for every run (a case section the whole batch shares): sent
+    to the study process and typed there once, not once per run."""
+
+    __slots__ = ("value", "n")
+
+    def __init__(self, value, n: int):
+        self.value, self.n = value, n
+
+    def __len__(self):
+        return self.n
+
+    def __iter__(self):
+        return itertools.repeat(self.value, self.n)
+
+    def __getitem__(self, i: int):
+        if not -self.n <= i < self.n:
+            raise IndexError(i)
+        return self.value
+
+    def tolist(self) -> list:
+        return [self.value] * self.n
+
+    def __reduce__(self):
+        return Repeated, (self.value, self.n)
+
+
+def _column_list(values) -> list:
+    """A :class:`Part` column as a list (arrays and :class:`Repeated` expanded)."""
+    return values.tolist() if isinstance(values, (np.ndarray, Repeated)) else values
 
 
 def _failed_group(out, members, exc):
@@ -138,8 +172,11 @@ def run_peaks_batch(items, memo=None):
     memo = memo or _Memo()
     failed: list = []
     groups: dict = {}
-    for rid, case in items:
-        groups.setdefault(_batch_key(case, memo), []).append((rid, case))
+    keys = memo.store
+    for item in items:
+        case = item[1]
+        key = keys.get(("batch-key", id(case["vehicle"]), case["gravity"], id(case["solver"])))
+        groups.setdefault(key or _batch_key(case, memo), []).append(item)
     cols: dict[str, list] = {"run_id": [], "warnings": [], "n_steps": [], "elapsed_s": []}
     metrics = []
 
@@ -158,11 +195,16 @@ def run_peaks_batch(items, memo=None):
             continue
         vehicle, solver, gravity = first["vehicle"], first["solver"], first["gravity"]
         runs, ok = [], []
+        sections: dict = {}  # (bridge, irregularity) section ids -> (built bridge, surface, error)
         for rid, case in members:
-            bridge, exc = built("bridge", case["bridge"], build_bridge)
-            irr, exc2 = built("irregularity", case["irregularity"], build_irregularity)
+            bs, irs = case["bridge"], case["irregularity"]
+            hit = sections.get((id(bs), id(irs)))
+            if hit is None:
+                bridge, exc = built("bridge", bs, build_bridge)
+                irr, exc2 = built("irregularity", irs, build_irregularity)
+                hit = sections[(id(bs), id(irs))] = (bridge, irr, exc or exc2)
+            bridge, irr, exc = hit
             speed, acc, dt = case["speed"], case["acceleration"], case["solver"]["dt"]
-            exc = exc or exc2
             if exc is None and not (speed > 0 and math.isfinite(speed)):
                 exc = ValueError(f"speed must be positive, got {speed!r}")
             if exc is None and not (dt > 0 and math.isfinite(dt)):
@@ -208,12 +250,17 @@ def run_peaks_batch(items, memo=None):
             cols[m] = values[:, i]
         cmin = cols["contact_force_min"]
         cols["contact_loss"] = np.isfinite(cmin) & (cmin < 0.0)
-        status = np.where(bad, "failed", "ok").tolist()
-        cols["status"] = status
-        cols["error"] = ["" if not b else NON_FINITE for b in bad]
+        cols["n_steps"] = np.asarray(cols["n_steps"], dtype=np.int64)
+        cols["elapsed_s"] = np.asarray(cols["elapsed_s"], dtype=float)
+        if len(set(cols["warnings"])) == 1:
+            cols["warnings"] = Repeated(cols["warnings"][0], len(bad))
         if bad.any():
+            cols["status"] = np.where(bad, "failed", "ok").tolist()
+            cols["error"] = [NON_FINITE if b else "" for b in bad.tolist()]
             for i, m in enumerate(ALL_METRICS):
                 cols[m] = np.where(bad, np.nan, cols[m])
+        else:
+            cols["status"], cols["error"] = Repeated("ok", len(bad)), Repeated("", len(bad))
     return Part(cols if cols["run_id"] else None, failed)
 
 
@@ -236,19 +283,27 @@ NON_FINITE = ("non-finite result: the response overflowed or is not a number (th
 
 def _run_warnings(runs, solver, peaks, memo):
     """The warnings of each run, as the one-by-one path records them: resolution of the highest
-    mode (once per bridge and dt) and of the shortest wavelength, and contact loss."""
+    mode (once per bridge and dt) and of the shortest wavelength, and contact loss.  The common
+    run (no wavelength or contact message) costs a lookup of its bridge's text."""
     from ..simulation import (ModelValidityWarning, ResolutionWarning, mode_resolution,
                               wavelength_resolution, warn_contact_loss)
 
     res, model = ResolutionWarning.__name__, ModelValidityWarning.__name__
     out = []
-    cmin = peaks[:, ALL_METRICS.index("contact_force_min")]
+    cmin = peaks[:, ALL_METRICS.index("contact_force_min")].tolist()
+    shortest: dict = {}  # surface id -> its shortest wavelength [m]
     for (bridge, speed, acc, irr, dt, _), c in zip(runs, cmin):
         key = ("mode-resolution", id(bridge), solver.modes, dt)  # (the bridges stay in memo: ids unique)
         w = memo.store.get(key)
         if w is None:
             m = mode_resolution(bridge, solver if dt == solver.dt else _with_dt(solver, dt))
             w = memo.store[key] = [f"{res}: {m}"] if m else []
+        lam = shortest.get(id(irr))
+        if lam is None:
+            lam = shortest[id(irr)] = float(getattr(irr, "shortest_wavelength", math.inf))
+        if not (c < 0.0 or lam / (speed * dt) < 10.0):  # (the tests below, on plain floats)
+            out.append(w[0] if w else "")
+            continue
         m = wavelength_resolution(irr, speed, dt)
         if m:
             w = w + [f"{res}: {m}"]
@@ -296,9 +351,13 @@ def run_batch(items, histories: bool):
     memo = _Memo()
     fast, slow = [], []
     where = {}  # run id -> (case, grid columns)
+    takes: dict = {}  # irregularity section id -> whether its runs take the batch kernel
     for rid, case, gcols in items:
         where[rid] = (case, gcols)
-        (fast if takes_batch_kernel(case, histories, memo) else slow).append((rid, case))
+        t = takes.get(id(case["irregularity"]))
+        if t is None:  # (memo holds the section: its id stays unique)
+            t = takes[id(case["irregularity"])] = takes_batch_kernel(case, histories, memo)
+        (fast if t else slow).append((rid, case))
     part = run_peaks_batch(fast, memo) if fast else Part()
     part.rows.extend(run_one(rid, case, histories) for rid, case in slow)
     for row, _ in part.rows:
@@ -316,7 +375,54 @@ def _meta_columns(columns, metas, memo):
     values each run's row would get from its flattened sections updated with
     :func:`_meta_parts`: a run's grid column, else its top-level case value (lists as JSON text),
     else its flattened sections' value (one dict per distinct combination of section objects),
-    else None."""
+    else None.  A column every run shares is one :class:`Repeated` value."""
+    if not _meta_columns_uniform(columns, metas):
+        _meta_columns_general(columns, metas, memo)
+
+
+def _meta_columns_uniform(columns, metas) -> bool:
+    """:func:`_meta_columns` for the batches the expansion makes, where every case has the same
+    names, each either a section (a dict) in every run or a value in every run, and every run
+    the same grid names; False (nothing added) for any other batch."""
+    cases = [c for c, _ in metas]
+    gcs = [g for _, g in metas]
+    n = len(cases)
+    names, gnames = tuple(cases[0]), tuple(gcs[0])
+    if any(tuple(c) != names for c in cases) or any(tuple(g) != gnames for g in gcs):
+        return False
+    out: dict = {}
+    plain = []
+    for k in names:
+        col = [c[k] for c in cases]
+        kinds = set(map(type, col))
+        if dict in kinds:
+            if kinds != {dict}:
+                return False
+            distinct = {id(v): v for v in col}
+            if len(distinct) == 1:
+                for name, v in flatten(col[0], k).items():
+                    out[name] = Repeated(v, n)
+            else:
+                flats = {i: flatten(v, k) for i, v in distinct.items()}
+                per_run = [flats[id(v)] for v in col]
+                for name in dict.fromkeys(name for f in flats.values() for name in f):
+                    out[name] = [f.get(name) for f in per_run]
+        else:
+            plain.append((k, col, kinds))
+    for k, col, kinds in plain:  # top-level values over the sections' (as the row's update)
+        if list in kinds:
+            col = [json.dumps(v, sort_keys=True) if isinstance(v, list) else v for v in col]
+        out[k] = Repeated(col[0], n) if all(v is col[0] for v in col) else col  # (one object: the study's)
+    for k in gnames:  # the grid columns over both
+        out[k] = [g[k] for g in gcs]
+    for k, v in out.items():
+        if k not in columns:
+            columns[k] = v
+    return True
+
+
+def _meta_columns_general(columns, metas, memo):
+    """:func:`_meta_columns` for any batch: the sources of each column found per run."""
     cases = [c for c, _ in metas]
     gcs = [g for _, g in metas]
     flats = [_flat_sections(c, memo) for c in cases]
@@ -414,6 +520,6 @@ def as_rows(result) -> list:
     cols = result.columns
     if cols:
         names = list(cols)
-        values = [cols[k].tolist() if isinstance(cols[k], np.ndarray) else cols[k] for k in names]
+        values = [_column_list(cols[k]) for k in names]
         rows += [(dict(zip(names, vals)), None) for vals in zip(*values)]
     return rows
