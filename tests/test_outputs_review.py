@@ -5,6 +5,7 @@ units in check / table headers and legends, readable layouts, stricter options, 
 Every expected number is read from the stored summary with pandas (not through the code under
 test); the units are the SI units written out here."""
 
+import re
 import textwrap
 
 import pandas as pd
@@ -280,3 +281,43 @@ def test_curves_title_fits_and_counts_the_runs_without_x(dips, figures):
     assert n == 1 and f"{n} run(s) without a value of irregularity_length not drawn" in fig._suptitle.get_text()
     drawn = sorted(x for ln in _lines(fig.axes[0]) for x in ln.get_xdata())
     assert drawn == sorted(df["irregularity_length"].dropna())
+
+
+def test_run_summary_warnings_are_the_same_computed_or_read_back(tmp_path):
+    """The summary line counts the ok runs' warnings from the rows just stored when the call
+    computed every run, and from the store otherwise; both must give what the stored rows hold
+    (counted here with pandas), the first message and, with -v, every distinct one."""
+    study = tmp_path / "w.yaml"
+    # a 3 m dip crossed in < 10 steps of 0.01 s above 30 m/s: the faster runs warn, the others not
+    study.write_text(textwrap.dedent("""
+        name: w
+        vehicle: {preset: lou-zeng-2007}
+        bridge: {preset: lou-zeng-2007}
+        speed: 20.0
+        irregularity: {kind: cosine-dip, depth: 1.0e-3, length: 3.0, position: 10.0}
+        solver: {dt: 0.01, modes: 1}
+        grid:
+          speed: [20.0, 25.0, 35.0, 40.0, 45.0]
+        """))
+    out = tmp_path / "r"
+
+    def summary(*args):  # (the counts in brackets, the indented lines after the summary line)
+        code, text = cli(*args, "run", study, "--out", out, "--jobs", "1", "-q")
+        assert code == 0, text
+        head = re.search(r"(\d+) ok, 0 failed, (\d+) already stored \(5 runs([^)]*)\)", text)
+        return head.groups(), [ln for ln in text.splitlines() if ln.startswith("  ")]
+
+    (n_ok, n_stored, counts), lines = summary()
+    assert (n_ok, n_stored) == ("5", "0")  # computed now: counted from the rows just stored
+    df = pd.read_parquet(out / "w" / "summary.parquet")
+    warned = df[df["warnings"].str.contains("ResolutionWarning")].sort_values("speed")
+    assert list(warned["speed"]) == [35.0, 40.0, 45.0]
+    assert counts == "; 3 with ResolutionWarning"
+    assert lines == [f"  first {df.loc[df['speed'] == 35.0, 'warnings'].iloc[0]}"]
+    assert summary() == (("0", "5", counts), lines)  # read back from the store
+    (n_ok, _, counts_v), every = summary("-v")
+    assert n_ok == "0" and counts_v == counts
+    assert [ln.strip() for ln in every] == list(dict.fromkeys(warned["warnings"]))
+    code, text = cli("-v", "run", study, "--out", out, "--jobs", "1", "-q", "--force")
+    assert code == 0 and "5 ok, 0 failed, 0 already stored (5 runs; 3 with ResolutionWarning)" in text
+    assert [ln for ln in text.splitlines() if ln.startswith("  ")] == every

@@ -111,14 +111,15 @@ def physics_defaults(study) -> list[str]:
     return out
 
 
-def _warnings_text(df):
+def _warnings_text(texts):
     """(``"; 246 with ResolutionWarning"``, [first message of each kind]) for the summary line;
-    with -v every distinct message."""
-    counts = warning_counts(df)
+    with -v every distinct message.  ``texts``: the ok runs' ``{warnings text: runs}``
+    (:func:`~.columns.warning_texts`)."""
+    counts = warning_counts(None, texts)
     inline = "".join(f"; {n} with {kind}" for kind, (n, _) in counts.items())
     lines = [f"  first {first}" for _, (_, first) in counts.items()]
     if _verbosity() >= 1 and counts:
-        msgs = dict.fromkeys(m for t in df["warnings"].fillna("") for m in split_warnings(t))
+        msgs = dict.fromkeys(m for t in texts for m in split_warnings(t))
         lines = [f"  {m}" for m in msgs]
     return inline, lines
 
@@ -174,10 +175,15 @@ def run(study, out, jobs, backend, scheduler, dask_timeout, force, wait_lock, re
     except OSError as exc:
         _fail(f"{exc.filename or out}: {exc.strerror or exc}", 1)
     dest = Path(out) / s.name
-    from .store import Store
+    if res.computed_all():  # the rows just stored are the study's: no need to read them back
+        texts = res.warnings
+    else:
+        from .columns import warning_texts
+        from .store import Store
 
-    stored = Store(dest).read_summary(columns=["run_id", "status", "warnings"])
-    inline, firsts = _warnings_text(stored[stored["status"] == "ok"] if not stored.empty else stored)
+        stored = Store(dest).read_summary(columns=["run_id", "status", "warnings"])
+        texts = warning_texts(stored[stored["status"] == "ok"] if not stored.empty else stored)
+    inline, firsts = _warnings_text(texts)
     _info(f"{s.name}: {res.ok} ok, {res.failed} failed, {res.skipped} already stored "
           f"({res.total} runs{inline}) in {res.wall_s:.2f} s -> {dest}")  # the group's -q: errors only
     for line in firsts:

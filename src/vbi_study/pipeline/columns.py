@@ -256,17 +256,23 @@ def split_warnings(text) -> list[str]:
     return [m.strip() for m in _WARNING_SPLIT.split(str(text or "")) if m.strip()]
 
 
-def warning_counts(df) -> dict:
-    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column, where the kind
-    is the warning class stored before each message (``ResolutionWarning: ...``)."""
+def warning_texts(df) -> dict:
+    """``{warnings text: rows holding it}`` over the rows' ``warnings`` column, each distinct
+    text once in the order of its first row (a sweep repeats a few texts)."""
     import pandas as pd
 
-    out: dict = {}
     if df.empty or "warnings" not in df:
-        return out
-    # each distinct text once, in the order of its first row (a sweep repeats a few texts)
+        return {}
     codes, texts = pd.factorize(df["warnings"].fillna(""), sort=False)
-    for text, rows in zip(texts, np.bincount(codes, minlength=len(texts))):
+    return dict(zip(texts, np.bincount(codes, minlength=len(texts)).tolist()))
+
+
+def warning_counts(df, texts: dict | None = None) -> dict:
+    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column (or over
+    ``texts``, a :func:`warning_texts` mapping), where the kind is the warning class stored
+    before each message (``ResolutionWarning: ...``)."""
+    out: dict = {}
+    for text, rows in (warning_texts(df) if texts is None else texts).items():
         seen = set()
         for msg in split_warnings(text):
             head = msg.split(":", 1)[0]

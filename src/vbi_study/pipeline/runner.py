@@ -31,6 +31,14 @@ class Outcome:
     interrupted: bool = False
     wall_s: float = 0.0
     errors: list = field(default_factory=list)
+    #: ``{warnings text: runs}`` over the ok runs computed, in the order stored (what the store's
+    #: rows give when every run of the study was computed now: see :meth:`computed_all`)
+    warnings: dict = field(default_factory=dict)
+
+    def computed_all(self) -> bool:
+        """Whether every run of the study was computed (and stored) by this call: none skipped,
+        none left by an interrupt, so its rows are the store's current ones."""
+        return not self.interrupted and self.skipped == 0 and self.ok + self.failed == self.total
 
 
 def _progress(total, enabled):
@@ -197,8 +205,16 @@ def _drive(engine, source, n_jobs, histories, input_dir, signals, store_batch):
 
 
 def _count(outcome, table):
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
     status = table.column("status").to_pylist()
     n_ok = status.count("ok")
+    texts = table.column("warnings").cast(pa.string()).fill_null("")
+    if n_ok < len(status):
+        texts = texts.filter(pc.equal(table.column("status"), "ok"))
+    for vc in pc.value_counts(texts).to_pylist():  # (in the order of first appearance)
+        outcome.warnings[vc["values"]] = outcome.warnings.get(vc["values"], 0) + vc["counts"]
     outcome.ok += n_ok
     outcome.failed += len(status) - n_ok
     if n_ok < len(status) and len(outcome.errors) < 5:
@@ -305,5 +321,7 @@ def _refine(study, store, out, jobs, backend, scheduler, progress, batch_size, d
         outcome.failed += more.failed
         outcome.total += more.total
         outcome.errors += more.errors
+        for text, n in more.warnings.items():
+            outcome.warnings[text] = outcome.warnings.get(text, 0) + n
         outcome.interrupted = more.interrupted
         outcome.wall_s = time.perf_counter() - t_start
