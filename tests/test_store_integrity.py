@@ -420,6 +420,42 @@ def test_a_force_run_drops_the_wholly_superseded_parts_unread_in_one_journal_lin
     assert Store(out / "fd").verify() == []
 
 
+def test_the_writer_parses_the_journal_once_per_change_it_did_not_make(tmp_path, monkeypatch):
+    """A commit needs the next batch number, which the journal holds: the writer parses the
+    journal once and then adds its own lines to what it parsed (a study of B batches parsed it
+    at every commit, B^2 / 2 lines).  What it holds must equal a fresh parse after every commit,
+    a checkpoint (the file replaced) and a torn line; a second instance reading the same
+    store sees every change."""
+    out = tmp_path / "out"
+    p = write(tmp_path, "grid:\n  speed: {linspace: [20.0, 30.0, 12]}\n", name="jc")
+    assert invoke("run", p, "--out", out, "-q", "--batch-size", "2").exit_code == 0
+    parsed = []  # journal lines parsed by json.loads in store.py
+    import vbi_study.pipeline.store as store_mod
+
+    real = store_mod.json.loads
+    monkeypatch.setattr(store_mod.json, "loads", lambda b, *a, **k: parsed.append(1) or real(b, *a, **k))
+    r = invoke("run", p, "--out", out, "-q", "--force", "--batch-size", "2")
+    assert r.exit_code == 0 and "12 ok" in r.output, r.output
+    # 20 lines parsed here (the first run's 6 once, each own line as it is added, the
+    # checkpointed file, the manifest); parsing the journal at every read as before: 127
+    assert len(parsed) <= 24, len(parsed)
+    monkeypatch.setattr(store_mod.json, "loads", real)
+    w, reader = Store(out / "jc"), Store(out / "jc")
+    assert w.journal() == reader.journal() == Store(out / "jc").journal()
+    meta = {"study": "jc"}
+    table = store_mod.pa.table({"run_id": ["x1"], "status": ["ok"]})
+    w.commit(table, None, meta)
+    assert w.journal() == Store(out / "jc").journal() and reader.journal() == w.journal()
+    assert w.journal()[-1]["ids"] == ["x1"]
+    with open(out / "jc" / "journal.jsonl", "ab") as fh:  # a torn line (a crash mid-append)
+        fh.write(b'{"op": "add", "bat')
+    assert reader.journal() == w.journal() == Store(out / "jc").journal()
+    w.commit(store_mod.pa.table({"run_id": ["x2"], "status": ["ok"]}), None, meta)
+    fresh = Store(out / "jc").journal()
+    assert w.journal() == fresh == reader.journal() and fresh[-1]["ids"] == ["x2"]
+    assert fresh[-1]["batch"] == fresh[-2]["batch"] + 1
+
+
 # --- 4. failure isolation, a truthful manifest ---------------------------------------------------
 
 def test_memory_error_and_unstorable_value_isolated_manifest_truthful(tmp_path):

@@ -225,6 +225,11 @@ def part_metadata(meta: dict) -> dict:
     return out
 
 
+def _file_key(st) -> tuple:
+    """What tells a file's versions apart for the journal's parse cache."""
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
 # --- the store ------------------------------------------------------------------------------
 
 class Store:
@@ -238,6 +243,7 @@ class Store:
         self.journal_path = self.root / "journal.jsonl"
         self.lock_path = self.root / ".lock"
         self._lock_fd = None
+        self._parsed = None  # (the journal file's (inode, size, mtime), its entries) as last read
 
     # -- lock ---------------------------------------------------------------------------
     def lock(self, wait: bool = False):
@@ -300,11 +306,23 @@ class Store:
 
     # -- journal ------------------------------------------------------------------------
     def journal(self) -> list[dict]:
-        """The journal's complete lines (a torn last line, from a crash mid-append, is ignored)."""
+        """The journal's complete lines (a torn last line, from a crash mid-append, is ignored).
+        Parsed again only when the file changed since the last read (inode, size or mtime: a
+        commit appends a line, a checkpoint replaces the file), and not after this store's own
+        append, whose line it adds: a study of many batches would otherwise parse the whole
+        journal at every commit (quadratic in the batches)."""
         try:
-            data = self.journal_path.read_bytes()
+            fd = os.open(self.journal_path, os.O_RDONLY)
         except FileNotFoundError:
             return []
+        try:
+            key = _file_key(os.fstat(fd))  # (before the read: a later append only makes the key stale)
+            if self._parsed is not None and self._parsed[0] == key:
+                return list(self._parsed[1])
+            with os.fdopen(os.dup(fd), "rb") as fh:
+                data = fh.read()
+        finally:
+            os.close(fd)
         out = []
         for line in data.split(b"\n"):
             if not line.strip():
@@ -313,7 +331,8 @@ class Store:
                 out.append(json.loads(line))
             except ValueError:
                 continue
-        return out
+        self._parsed = (key, out)
+        return list(out)
 
     def live(self) -> dict[int, dict]:
         """Batches the journal lists now (added and not replaced), by batch number."""
@@ -330,13 +349,17 @@ class Store:
         new = not self.journal_path.exists()
         fd = os.open(self.journal_path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
         try:
-            size = os.fstat(fd).st_size
+            before = os.fstat(fd)
+            size = before.st_size
             if size and os.pread(fd, 1, size - 1) != b"\n":
                 # a torn last line (a crash mid-append): end it, so that it stays one unreadable
                 # line instead of swallowing this one (whose part would then be cleaned up as unlisted)
                 line = b"\n" + line
             os.write(fd, line)
             os.fsync(fd)
+            parsed, self._parsed = self._parsed, None
+            if parsed is not None and parsed[0] == _file_key(before):  # what was parsed plus this line
+                self._parsed = (_file_key(os.fstat(fd)), parsed[1] + [json.loads(line)])
         finally:
             os.close(fd)
         if new:
@@ -676,7 +699,10 @@ class Store:
 
     # -- manifest -----------------------------------------------------------------------
     def write_manifest(self, manifest: dict):
-        atomic_write_bytes(self.manifest_path, json.dumps(manifest, indent=2, default=str).encode())
+        # one key per line, each value in compact JSON (the C encoder: indenting the run ids one
+        # per line goes through the pure-Python one, 20 ms for 20 000 runs)
+        body = ",\n".join(f"  {json.dumps(str(k))}: {json.dumps(v, default=str)}" for k, v in manifest.items())
+        atomic_write_bytes(self.manifest_path, ("{\n" + body + "\n}").encode())
 
     def read_manifest(self) -> dict:
         """The manifest; a ``running`` status whose writer no longer holds the lock (killed, or
