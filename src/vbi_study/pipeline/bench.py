@@ -181,7 +181,7 @@ def multispan_cost(modes: int, count: int, repeats: int):
 OVERHEAD_TARGET = 0.25
 E2E_RUNS = 20000
 #: repeats of the end-to-end rows (each is two `vbi-study run` subprocesses and a kernel timing)
-E2E_REPEATS = 3
+E2E_REPEATS = 5
 
 E2E_STUDY = """name: e2e-n{modes}-{count}
 vehicle: {{preset: lou-zeng-2007}}
