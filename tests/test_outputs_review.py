@@ -307,8 +307,20 @@ def test_run_summary_warnings_are_the_same_computed_or_read_back(tmp_path):
         head = re.search(r"(\d+) ok, 0 failed, (\d+) already stored \(5 runs([^)]*)\)", text)
         return head.groups(), [ln for ln in text.splitlines() if ln.startswith("  ")]
 
-    (n_ok, n_stored, counts), lines = summary()
-    assert (n_ok, n_stored) == ("5", "0")  # computed now: counted from the rows just stored
+    from vbi_study.pipeline.store import Store
+
+    reads = []
+    real_read = Store.read_summary
+    Store.read_summary = lambda self, *a, **k: reads.append(1) or real_read(self, *a, **k)
+    try:
+        (n_ok, n_stored, counts), lines = summary()
+        assert reads == []  # computed now: counted from the rows just stored, the store not read
+        assert summary()[0][:2] == ("0", "5") and reads  # all stored before: read back
+    finally:
+        Store.read_summary = real_read
+    code, text = cli("run", study, "--out", out, "--jobs", "1", "-q", "--force")
+    assert code == 0 and text.splitlines()[1:] == lines
+    assert (n_ok, n_stored) == ("5", "0")
     df = pd.read_parquet(out / "w" / "summary.parquet")
     warned = df[df["warnings"].str.contains("ResolutionWarning")].sort_values("speed")
     assert list(warned["speed"]) == [35.0, 40.0, 45.0]
@@ -321,3 +333,22 @@ def test_run_summary_warnings_are_the_same_computed_or_read_back(tmp_path):
     code, text = cli("-v", "run", study, "--out", out, "--jobs", "1", "-q", "--force")
     assert code == 0 and "5 ok, 0 failed, 0 already stored (5 runs; 3 with ResolutionWarning)" in text
     assert [ln for ln in text.splitlines() if ln.startswith("  ")] == every
+
+
+def test_the_computed_warning_counts_take_the_ok_rows_in_the_order_stored():
+    """``runner._count`` adds each stored table's warnings to the outcome: the ok rows' only,
+    each distinct text once, in the order of its first row, over the batches in commit order;
+    and ``Outcome.computed_all`` holds only for a complete call over the study's own grid."""
+    import pyarrow as pa
+
+    from vbi_study.pipeline.runner import Outcome, _count
+
+    out = Outcome(total=6, skipped=0)
+    _count(out, pa.table({"run_id": ["a", "b", "c"], "status": ["ok", "failed", "ok"],
+                          "warnings": ["W: two", "W: failed", ""], "error": ["", "boom", ""]}))
+    _count(out, pa.table({"run_id": ["d", "e", "f"], "status": ["ok", "ok", "ok"],
+                          "warnings": ["", "W: one", "W: two"], "error": ["", "", ""]}))
+    assert list(out.warnings.items()) == [("W: two", 2), ("", 2), ("W: one", 1)]
+    assert (out.ok, out.failed) == (5, 1) and out.computed_all()
+    for change in ({"skipped": 1}, {"interrupted": True}, {"own_grid": False}, {"total": 7}):
+        assert not Outcome(**{"total": 6, "skipped": 0, "ok": 5, "failed": 1, **change}).computed_all(), change

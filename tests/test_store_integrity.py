@@ -429,7 +429,7 @@ def test_the_writer_parses_the_journal_once_per_change_it_did_not_make(tmp_path,
     out = tmp_path / "out"
     p = write(tmp_path, "grid:\n  speed: {linspace: [20.0, 30.0, 12]}\n", name="jc")
     assert invoke("run", p, "--out", out, "-q", "--batch-size", "2").exit_code == 0
-    parsed = []  # journal lines parsed by json.loads in store.py
+    parsed = []  # json.loads calls in store.py (the journal's lines and the manifest)
     import vbi_study.pipeline.store as store_mod
 
     real = store_mod.json.loads
@@ -454,6 +454,17 @@ def test_the_writer_parses_the_journal_once_per_change_it_did_not_make(tmp_path,
     fresh = Store(out / "jc").journal()
     assert w.journal() == fresh == reader.journal() and fresh[-1]["ids"] == ["x2"]
     assert fresh[-1]["batch"] == fresh[-2]["batch"] + 1
+    # a short write (a full disk) fails the commit, publishes nothing, and the writer's journal
+    # stays what the file holds (the torn line ignored), not what it meant to write
+    real_write = store_mod.os.write
+    monkeypatch.setattr(store_mod.os, "write", lambda fd, b: real_write(fd, b[:7]))
+    with pytest.raises(OSError):
+        w.commit(store_mod.pa.table({"run_id": ["x3"], "status": ["ok"]}), None, meta)
+    monkeypatch.setattr(store_mod.os, "write", real_write)
+    assert w.journal() == Store(out / "jc").journal() == fresh
+    w.commit(store_mod.pa.table({"run_id": ["x4"], "status": ["ok"]}), None, meta)
+    assert w.journal() == Store(out / "jc").journal() and w.journal()[-1]["ids"] == ["x4"]
+    assert Store(out / "jc").verify() == []
 
 
 # --- 4. failure isolation, a truthful manifest ---------------------------------------------------

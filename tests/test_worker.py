@@ -187,8 +187,8 @@ def test_the_kernel_runs_columns_of_a_uniform_batch_hold_what_each_run_s_row_wou
     assert cols.pop("speed") == "kept"
     names = dict.fromkeys(k for r in rows for k in r)
     assert set(cols) == set(names) - {"speed"}
-    for k in set(cols):
-        assert worker._column_list(cols[k]) == [r.get(k) for r in rows], k
+    for k in set(cols):  # (with the types: 1 == 1.0 == True would hide a change of type)
+        assert [(type(x), x) for x in worker._column_list(cols[k])] == [(type(r.get(k)), r.get(k)) for r in rows], k
     repeated = {k for k, c in cols.items() if isinstance(c, worker.Repeated)}
     assert repeated == {"vehicle_kind", "vehicle_m", "acc", "x"}
     assert cols["bridge_E"] == [7.0, 7.0, 8.0] and cols["bridge_tags"] == ["[1]", None, "[1]"]
@@ -196,3 +196,55 @@ def test_the_kernel_runs_columns_of_a_uniform_batch_hold_what_each_run_s_row_wou
     assert not worker._meta_columns_uniform({}, [metas[0], ({**metas[1][0], "y": 1.0}, metas[1][1])])
     assert not worker._meta_columns_uniform({}, [metas[0], (metas[1][0], {"speed": 1.0})])
     assert not worker._meta_columns_uniform({}, [metas[0], ({**metas[1][0], "bridge": 3.0}, metas[1][1])])
+
+
+def test_the_uniform_column_path_agrees_with_the_row_path_on_clashing_names_and_subclasses():
+    """Two sections whose flattened names clash (``a`` holding ``b_c`` and ``a_b`` holding ``c``:
+    the later one wins where it has the name, the earlier one's value stays where it has not),
+    a section given as an ``OrderedDict`` and a list subclass: the column path must give each run
+    what its row gets, or leave the batch to the general path."""
+    from collections import OrderedDict
+
+    from vbi_study.pipeline import worker
+
+    class Tags(list):
+        pass
+
+    a = {"b_c": 1.0, "z": 0}
+    ab1, ab2 = {"c": 2.0}, {"d": 3.0}
+    od = OrderedDict(span=20.0)
+    metas = [({"a": a, "a_b": ab1, "bridge": od, "tags": Tags([1]), "speed": 20.0}, {"speed": 20.0}),
+             ({"a": a, "a_b": ab2, "bridge": od, "tags": Tags([2]), "speed": 25.0}, {"speed": 25.0})]
+    memo = worker._Memo()
+    rows = [{**f, **sc} for f, sc in (worker._meta_parts(c, g, memo) for c, g in metas)]
+    cols = {}
+    worker._meta_columns(cols, metas, memo)
+    names = dict.fromkeys(k for r in rows for k in r)
+    assert set(cols) == set(names)
+    for k in names:
+        assert [(type(x), x) for x in worker._column_list(cols[k])] == [(type(r.get(k)), r.get(k)) for r in rows], k
+    assert cols["a_b_c"] == [2.0, 1.0] and cols["bridge_span"].tolist() == [20.0, 20.0]
+    assert cols["tags"] == ["[1]", "[2]"]
+
+
+def test_a_repeated_column_is_typed_as_the_list_of_its_value():
+    """``summary._column`` types a :class:`~vbi_study.pipeline.worker.Repeated` column as it
+    types the plain list (integers in INT_COLUMNS, every other number float64, bools, strings,
+    None), keeping -0.0 and NaN."""
+    import pyarrow as pa
+
+    from vbi_study.pipeline import summary, worker
+
+    for name, value in (("solver_modes", 5), ("bridge_span", 20), ("bridge_span", 20.5), ("x", -0.0),
+                        ("x", math.nan), ("x", None), ("flag", True), ("kind", "cosine-dip"), ("n_steps", 7)):
+        for n in (0, 1, 3):
+            got = summary._column(name, worker.Repeated(value, n))
+            want = summary._column(name, [value] * n)
+            assert got.type == want.type, (name, value, n)
+            assert got.to_pylist() == want.to_pylist() or (value != value and all(
+                v != v for v in got.to_pylist())), (name, value, n)
+            if value == 0.0 and n:
+                assert math.copysign(1.0, got.to_pylist()[0]) == -1.0
+    assert summary._columns_table({"run_id": ["a", "b"], "solver_modes": worker.Repeated(10**23, 2)},
+                                  ["solver_modes"]) is None  # an int past 64 bits: the row-wise typing decides
+    assert pa.types.is_int64(summary._column("solver_modes", worker.Repeated(5, 2)).type)

@@ -34,11 +34,15 @@ class Outcome:
     #: ``{warnings text: runs}`` over the ok runs computed, in the order stored (what the store's
     #: rows give when every run of the study was computed now: see :meth:`computed_all`)
     warnings: dict = field(default_factory=dict)
+    #: False for a call given its own ``cases`` (the study's earlier runs stay current beside them)
+    own_grid: bool = True
 
     def computed_all(self) -> bool:
-        """Whether every run of the study was computed (and stored) by this call: none skipped,
-        none left by an interrupt, so its rows are the store's current ones."""
-        return not self.interrupted and self.skipped == 0 and self.ok + self.failed == self.total
+        """Whether every current run of the study was computed (and stored) by this call: over
+        the study's own grid, none skipped, none left by an interrupt, so its rows are the
+        store's current ones."""
+        return (self.own_grid and not self.interrupted and self.skipped == 0
+                and self.ok + self.failed == self.total)
 
 
 def _progress(total, enabled):
@@ -231,7 +235,7 @@ def _run_locked(study, store, out, jobs, backend, scheduler, force, progress, ba
     done = set() if force and cases is None else store.finished_ids(need_histories=study.histories)
     grid_cols = [column_name(k) for k in study.grid_keys()]
     seen, columns, n_pending = _pending(cases_fn, done, grid_cols)
-    outcome = Outcome(total=len(seen), skipped=len(seen) - n_pending)
+    outcome = Outcome(total=len(seen), skipped=len(seen) - n_pending, own_grid=cases is None)
 
     meta = provenance(study)
     current = set(seen)

@@ -34,6 +34,7 @@ manifest.
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import hashlib
 import json
@@ -355,11 +356,13 @@ class Store:
                 # a torn last line (a crash mid-append): end it, so that it stays one unreadable
                 # line instead of swallowing this one (whose part would then be cleaned up as unlisted)
                 line = b"\n" + line
-            os.write(fd, line)
-            os.fsync(fd)
             parsed, self._parsed = self._parsed, None
-            if parsed is not None and parsed[0] == _file_key(before):  # what was parsed plus this line
-                self._parsed = (_file_key(os.fstat(fd)), parsed[1] + [json.loads(line)])
+            if os.write(fd, line) != len(line):  # (a torn line now, which every reader ignores)
+                raise OSError(errno.ENOSPC, f"short write to {self.journal_path}")
+            os.fsync(fd)
+            after = os.fstat(fd)
+            if parsed is not None and parsed[0] == _file_key(before) and after.st_size == size + len(line):
+                self._parsed = (_file_key(after), parsed[1] + [json.loads(line)])  # what was parsed, and this line
         finally:
             os.close(fd)
         if new:
@@ -682,7 +685,7 @@ class Store:
 
     def _checkpoint(self):
         """Rewrite the journal as its live batches alone (in one atomic step), once it also holds
-        superseded lines: every commit reads the whole journal, and a study run again with
+        superseded lines: readers parse the whole journal, and a study run again with
         ``--force`` would otherwise add all its runs' ids to it each time.  A first line
         ``{"op": "checkpoint", "batch": K}`` keeps the largest batch number written, so numbers
         are never reused; readers see the same live batches before and after."""

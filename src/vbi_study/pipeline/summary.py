@@ -76,8 +76,10 @@ def _column(name, values):
     if isinstance(values, np.ndarray):
         return pa.array(values)
     if isinstance(values, Repeated):  # typed as a list of that value would be
+        if not values.n:
+            return _column(name, [])
         one = _column(name, [values.value])
-        return None if one is None else pa.repeat(one[0], len(values)) if values.n else one.slice(0, 0)
+        return None if one is None else pa.repeat(one[0], values.n)
     types = set(map(type, values))
     types.discard(type(None))
     if not types:

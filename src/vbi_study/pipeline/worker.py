@@ -301,7 +301,7 @@ def _run_warnings(runs, solver, peaks, memo):
         lam = shortest.get(id(irr))
         if lam is None:
             lam = shortest[id(irr)] = float(getattr(irr, "shortest_wavelength", math.inf))
-        if not (c < 0.0 or lam / (speed * dt) < 10.0):  # (the tests below, on plain floats)
+        if not (c < 0.0 or (lam < math.inf and lam / (speed * dt) < 10.0)):  # (the tests below, on plain floats)
             out.append(w[0] if w else "")
             continue
         m = wavelength_resolution(irr, speed, dt)
@@ -375,7 +375,8 @@ def _meta_columns(columns, metas, memo):
     values each run's row would get from its flattened sections updated with
     :func:`_meta_parts`: a run's grid column, else its top-level case value (lists as JSON text),
     else its flattened sections' value (one dict per distinct combination of section objects),
-    else None.  A column every run shares is one :class:`Repeated` value."""
+    else None.  On the batches the expansion makes, a case or section column every run shares is
+    one :class:`Repeated` value."""
     if not _meta_columns_uniform(columns, metas):
         _meta_columns_general(columns, metas, memo)
 
@@ -394,9 +395,9 @@ def _meta_columns_uniform(columns, metas) -> bool:
     plain = []
     for k in names:
         col = [c[k] for c in cases]
-        kinds = set(map(type, col))
-        if dict in kinds:
-            if kinds != {dict}:
+        kinds = [issubclass(t, dict) for t in set(map(type, col))]
+        if any(kinds):
+            if not all(kinds):
                 return False
             distinct = {id(v): v for v in col}
             if len(distinct) == 1:
@@ -406,11 +407,13 @@ def _meta_columns_uniform(columns, metas) -> bool:
                 flats = {i: flatten(v, k) for i, v in distinct.items()}
                 per_run = [flats[id(v)] for v in col]
                 for name in dict.fromkeys(name for f in flats.values() for name in f):
-                    out[name] = [f.get(name) for f in per_run]
+                    prev = out.get(name)  # (an earlier section's column of that name, where this one has none)
+                    out[name] = ([f.get(name) for f in per_run] if prev is None else
+                                 [f[name] if name in f else p for f, p in zip(per_run, prev)])
         else:
-            plain.append((k, col, kinds))
-    for k, col, kinds in plain:  # top-level values over the sections' (as the row's update)
-        if list in kinds:
+            plain.append((k, col))
+    for k, col in plain:  # top-level values over the sections' (as the row's update)
+        if any(issubclass(t, list) for t in set(map(type, col))):
             col = [json.dumps(v, sort_keys=True) if isinstance(v, list) else v for v in col]
         out[k] = Repeated(col[0], n) if all(v is col[0] for v in col) else col  # (one object: the study's)
     for k in gnames:  # the grid columns over both
