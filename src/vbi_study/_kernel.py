@@ -707,6 +707,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                     else:
                         Dm[c, i * dm + j] = GJ[i, sz + j]
 
+    ndu = np.uint64(nd)  # (the first modal coordinate, for the window's unsigned loops)
     k = -1  # step index; -1 is the initial state
     while k < nsteps:
         if 0 <= k < k_light:
@@ -843,11 +844,13 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             ddphi[a, j] = 0.0
             if whi < wlo:
                 wlo = whi = 0
-            # the solve below runs over every mode: loops over the window with variable bounds
-            # stopped the compiler vectorising them (1.3x at n = 15 on one span), so the window
-            # only decides which modes are zeroed
-            wlo = 0
-            whi = n
+            # the coupling and the solve below run over the window alone: a mode outside it has
+            # no axle on its span, so its equation is the diagonal one, and a chain of spans pays
+            # for the spans under the vehicle, not for all of them.  (The window's loops count in
+            # unsigned integers: with a signed start, numba's negative-index wrap-around in each
+            # access stops them vectorising, 2-3x slower at n = 5-15.)
+            uwlo = np.uint64(wlo)
+            uwhi = np.uint64(whi)
             if shape != ShapeKind.SINE:  # inside the window, zero the modes of the other spans under the vehicle
                 for ia in range(lo, hi):
                     a = ia if full else pidx[ia]
@@ -876,7 +879,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                 for a in range(na):
                     if not act[a]:
                         continue
-                    for j in range(n):
+                    for j in range(uwlo, uwhi):
                         Pf[kr, j] = phi[a, j]
                         Qf[kr, j] = 0.0
                     for kk in range(pptr[a], pptr[a + 1]):
@@ -887,7 +890,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                         c0 = cm * m + cc * Cs[a, b] + ck * Ks[a, b]
                         c1_ = 2.0 * cc * v * m + ck * (v * Cs[a, b] + acc * m)
                         c2 = ck * v * v * m
-                        for j in range(n):
+                        for j in range(uwlo, uwhi):
                             Qf[kr, j] += c0 * phi[b, j] + c2 * ddphi[b, j] + c1_ * dphi[b, j]
                     kr += 1
                     d = adof[a]
@@ -903,7 +906,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                         if not acar[c]:
                             acar[c] = True
                             if dz == 2:
-                                for j in range(n):
+                                for j in range(uwlo, uwhi):
                                     Bv[d, j] = 0.0
                                     Bv[d + 1, j] = 0.0
                                     Bm[d, j] = 0.0
@@ -911,13 +914,13 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             else:
                                 dc = cdof[c]
                                 for i in range((cdof[c + 1] if c + 1 < ncar else nd) - dc):
-                                    for j in range(n):
+                                    for j in range(uwlo, uwhi):
                                         Bv[dc + i, j] = 0.0
                                         Bm[dc + i, j] = 0.0
                         for i in range(2):
                             g = ck * KG2[a, i] + cc * CG2[a, i]
                             h = ck * v * CG2[a, i]
-                            for j in range(n):
+                            for j in range(uwlo, uwhi):
                                 Bv[d + i, j] -= g * phi[a, j] + h * dphi[a, j]
                                 Bm[d + i, j] -= phi[a, j] * g
                 # static condensation of each car's 2x2 block: modal block -= Bm Di Bv
@@ -929,7 +932,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                     if acar[c]:
                         sz = 2 if dz == 2 else (cdof[c + 1] if c + 1 < ncar else nd) - d
                         if sz == 2:
-                            for j in range(n):
+                            for j in range(uwlo, uwhi):
                                 b0 = Bv[d, j]
                                 b1 = Bv[d + 1, j]
                                 Bv[d, j] = Di[c, 0] * b0 + Di[c, 1] * b1  # Bv <- Di Bv
@@ -940,7 +943,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                                 Qf[kr + 1, j] = -Bv[d + 1, j]
                             kr += 2
                         else:
-                            for j in range(n):
+                            for j in range(uwlo, uwhi):
                                 for i in range(2, sz):
                                     bt[i] = Bv[d + i, j]
                                 for i in range(sz):
@@ -969,12 +972,12 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                     # Woodbury: (D + P Q^T)^-1 b = D^-1 b - (D^-1 P) S^-1 Q^T D^-1 b,
                     # S = I + Q^T D^-1 P
                     for l in range(kr):
-                        for j in range(n):
+                        for j in range(uwlo, uwhi):
                             Pf[l, j] /= Dg[j]
                     for l in range(kr):
                         for m2 in range(kr):
                             sacc = 0.0
-                            for j in range(n):
+                            for j in range(uwlo, uwhi):
                                 sacc += Qf[l, j] * Pf[m2, j]
                             S[l, m2] = sacc
                         S[l, l] += 1.0
@@ -1017,10 +1020,10 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             sp = 0.0
                             sq = 0.0
                             sq1 = 0.0
-                            for j in range(n):
-                                sp += phi[a, j] * p[nd + j]
-                                sq += phi[a, j] * q[nd + j]
-                                sq1 += dphi[a, j] * q[nd + j]
+                            for j in range(uwlo, uwhi):
+                                sp += phi[a, j] * p[ndu + j]
+                                sq += phi[a, j] * q[ndu + j]
+                                sq1 += dphi[a, j] * q[ndu + j]
                             wp[a] = sp
                             wq[a] = sq
                             wq1[a] = sq1
@@ -1038,8 +1041,8 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             R[d] -= CG2[a, 0] * wq[a]
                             R[d + 1] -= CG2[a, 1] * wq[a]
                             f -= CG2[a, 0] * q[d] + CG2[a, 1] * q[d + 1]
-                        for j in range(n):
-                            R[nd + j] += f * phi[a, j]
+                        for j in range(uwlo, uwhi):
+                            R[ndu + j] += f * phi[a, j]
                     # ---- solve: condense the cars, modal solve, back to the cars ----------------
                     for j in range(n):
                         Rm[j] = R[nd + j]
@@ -1052,7 +1055,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             x[d] = y0
                             x[d + 1] = y1
                             if acar[c]:
-                                for j in range(n):
+                                for j in range(uwlo, uwhi):
                                     Rm[j] -= Bm[d, j] * y0 + Bm[d + 1, j] * y1
                         else:
                             for i in range(sz):
@@ -1063,7 +1066,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             if acar[c]:
                                 for i in range(2, sz):  # the bogies' rows
                                     yi = x[d + i]
-                                    for j in range(n):
+                                    for j in range(uwlo, uwhi):
                                         Rm[j] -= Bm[d + i, j] * yi
                     if dense:
                         for j in range(wlo):
@@ -1076,13 +1079,13 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             Rm[j] /= Dg[j]
                         for l in range(kr):
                             sacc = 0.0
-                            for j in range(n):
+                            for j in range(uwlo, uwhi):
                                 sacc += Qf[l, j] * Rm[j]
                             yk[l] = sacc
                         _lu_solve(S, ipiv, yk, kr)
                         for l in range(kr):  # term by term (the same sum order per mode)
                             ylk = yk[l]
-                            for j in range(n):
+                            for j in range(uwlo, uwhi):
                                 Rm[j] -= Pf[l, j] * ylk
                     for j in range(n):
                         x[nd + j] = Rm[j]
@@ -1093,7 +1096,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             if sz == 2:
                                 y0 = x[d]  # x_v = Di R_v - (Di Bv) x_m
                                 y1 = x[d + 1]
-                                for j in range(n):
+                                for j in range(uwlo, uwhi):
                                     y0 -= Bv[d, j] * Rm[j]
                                     y1 -= Bv[d + 1, j] * Rm[j]
                                 x[d] = y0
@@ -1101,7 +1104,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             else:
                                 for i in range(sz):
                                     yi = x[d + i]
-                                    for j in range(n):
+                                    for j in range(uwlo, uwhi):
                                         yi -= Bv[d + i, j] * Rm[j]
                                     x[d + i] = yi
                     # ---- update the state to t + dt -----------------------------------------
@@ -1123,12 +1126,12 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             s1 = v * r1[b]
                             s2 = v * v * r2[b] + acc * r1[b]
                             if act[b]:
-                                for j in range(n):
-                                    Aj = U[ir, i1, nd + j]
-                                    Ad = V[ir, i1, nd + j]
+                                for j in range(uwlo, uwhi):
+                                    Aj = U[ir, i1, ndu + j]
+                                    Ad = V[ir, i1, ndu + j]
                                     s0 += phi[b, j] * Aj
                                     s1 += phi[b, j] * Ad + v * dphi[b, j] * Aj
-                                    s2 += phi[b, j] * Acc[ir, i1, nd + j] + 2.0 * v * dphi[b, j] * Ad \
+                                    s2 += phi[b, j] * Acc[ir, i1, ndu + j] + 2.0 * v * dphi[b, j] * Ad \
                                         + (acc * dphi[b, j] + v * v * ddphi[b, j]) * Aj
                             w0[b] = s0
                             w1[b] = s1
