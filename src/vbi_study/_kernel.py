@@ -50,7 +50,8 @@ class ShapeKind(IntEnum):
     """Mode-shape kinds (:attr:`ModeData.shape`)."""
 
     SINE = 0  #: closed-form sines of one simply supported span (angle addition)
-    MODE_TABLE = 1  #: phi, phi', phi'' of each span tabulated, quintic Hermite (multi-span bridges)
+    MODE_TABLE = 1  #: phi, phi', phi'' of each span tabulated, quintic Hermite (continuous beams)
+    SPAN_SINES = 2  #: closed-form sines of each span of a chain (``sin(kw_j (x - start))``, span by span)
 
 
 class SurfaceKind(IntEnum):
@@ -158,9 +159,9 @@ class VehicleArrays(NamedTuple):
 class ModeData(NamedTuple):
     """What the kernel needs of a bridge with ``modes`` modes (``N`` modal coordinates)."""
 
-    shape: int  #: :attr:`ShapeKind.SINE` or :attr:`ShapeKind.MODE_TABLE`
+    shape: int  #: a :class:`ShapeKind`
     length: float  #: bridge length [m]
-    kw: np.ndarray  #: (N,) wavenumbers ``j pi / L`` [1/m] (sine shapes; zeros for a table)
+    kw: np.ndarray  #: (N,) wavenumbers ``j pi / L`` [1/m] of each mode's span (sine shapes; zeros for a table)
     Mb: np.ndarray  #: (N,) modal masses [kg]
     Cb: np.ndarray  #: (N,) modal damping [N s/m]
     Kb: np.ndarray  #: (N,) modal stiffnesses [N/m]
@@ -250,14 +251,44 @@ def _hermite(tab, i, c, u, h):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _span_of(mt_geom, nspan, xa):
+    """The span holding ``xa`` [m] (at an interior support, the left one)."""
+    sp = 0
+    while sp < nspan - 1 and xa > mt_geom[sp + 1, 0]:
+        sp += 1
+    return sp
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, ddphi, a):
+    """phi, phi', phi'' at ``xa`` (on the bridge) into row ``a`` of the modes of the span holding
+    ``xa`` only (the caller zeroes the others it reads), from the span's closed-form sines
+    (:attr:`ShapeKind.SPAN_SINES`: one sine/cosine pair, then angle addition) or its table
+    (:func:`_table_shapes`).  Returns the span."""
+    if shape != ShapeKind.SPAN_SINES:
+        return _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a)
+    sp = _span_of(mt_geom, nspan, xa)
+    jlo = mt_meta[sp, MT_JLO]
+    xi = xa - mt_geom[sp, 0]
+    s1 = np.sin(kw[jlo] * xi)  # (the span's first mode: kw_j = j kw_jlo)
+    c1 = np.cos(kw[jlo] * xi)
+    sj = s1
+    cj = c1
+    for j in range(jlo, mt_meta[sp, MT_JHI]):
+        phi[a, j] = sj
+        dphi[a, j] = kw[j] * cj
+        ddphi[a, j] = -kw[j] * kw[j] * sj
+        sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
+    return sp
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
 def _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a):
     """phi, phi', phi'' of every mode at ``xa`` (on the bridge) into row ``a``: quintic Hermite on
     the cell of the span holding ``xa`` from the tabulated phi, phi', phi'' at its two nodes
     (:meth:`vbi_study.spans.MultiSpanBridge.mode_table`), for the modes of that span's window
     only (the caller zeroes the others it reads).  Returns the span."""
-    sp = 0
-    while sp < nspan - 1 and xa > mt_geom[sp + 1, 0]:
-        sp += 1
+    sp = _span_of(mt_geom, nspan, xa)
     h = mt_geom[sp, 1]
     cells = mt_meta[sp, MT_CELLS]
     qx = (xa - mt_geom[sp, 0]) / h
@@ -533,7 +564,8 @@ def integrate(scheme, crossing, bridge, sections, vehicle, surfaces, state, reco
     shapes ``phi``) from ``t = 0`` to the end of the run.
 
     The bridge is ``length`` [m] long.  Mode shapes: ``shape`` :attr:`ShapeKind.SINE` (``sin(kw_j x)``, one
-    simply supported span) or :attr:`ShapeKind.MODE_TABLE` (per span ``s``: ``mt_geom[s] = start, h``,
+    simply supported span), :attr:`ShapeKind.SPAN_SINES` (``sin(kw_j (x - start))`` on span ``s``, a
+    chain) or :attr:`ShapeKind.MODE_TABLE` (per span ``s``: ``mt_geom[s] = start, h``,
     ``mt_meta[s]`` = first row in ``mt_val``, cells, and the modes ``jlo..jhi`` non-zero there;
     ``mt_val[row, j - jlo] = phi_j, phi_j', phi_j''`` at the nodes).  ``bridge_mid_*`` are the largest
     over the sections ``mid_phi`` (shapes) with moments ``mid_m`` (``-EI phi''`` per unit amplitude)."""
@@ -831,7 +863,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                             ddphi[a, j] = -kw2[j] * sj
                             sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
                     else:
-                        sp = _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a)
+                        sp = _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, ddphi, a)
                         aspan[a] = sp
                         wlo = min(wlo, mt_meta[sp, MT_JLO])
                         whi = max(whi, mt_meta[sp, MT_JHI])
@@ -1391,8 +1423,8 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
                     for l in range(nl):
                         jl = jh = 0
                         if actl[a, l] > 0.0:
-                            sp = _table_shapes(mt_meta, mt_geom, mt_val, nspan, sl[l] - offs[a], n, tph, tdph,
-                                               tddph, 0)
+                            sp = _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, sl[l] - offs[a], n, tph,
+                                              tdph, tddph, 0)
                             jl, jh = mt_meta[sp, MT_JLO], mt_meta[sp, MT_JHI]
                         for j in range(n):
                             inside = jl <= j < jh

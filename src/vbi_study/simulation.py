@@ -493,7 +493,8 @@ ModeData = _kernel.ModeData  # the bridge side of the kernel's arguments (define
 @lru_cache(maxsize=256)
 def bridge_modes(bridge, modes: int) -> ModeData:
     """The kernel's view of ``bridge`` (a :class:`Bridge`: closed-form sines; a
-    :class:`~vbi_study.spans.MultiSpanBridge`: its mode table, quintic Hermite in the kernel)."""
+    :class:`~vbi_study.spans.MultiSpanBridge`: a chain's closed-form sines span by span, a
+    continuous beam's mode table, quintic Hermite in the kernel)."""
     Mb, Cb, Kb = bridge.modal_matrices(modes)
     N = Mb.shape[0]
     mids = bridge.midspans
@@ -509,7 +510,9 @@ def bridge_modes(bridge, modes: int) -> ModeData:
         meta = np.stack([tab.row, tab.cells, jlo, jhi], axis=1).astype(np.int64)
         geom = np.stack([tab.start, tab.h], axis=1).astype(float)
         mid_m = -bridge.span_EI[:, None] * bridge.mode_shapes(mids, modes, derivative=2)
-        data = ModeData(int(_kernel.ShapeKind.MODE_TABLE), float(bridge.length), np.zeros(N), Mb, Cb, Kb,
+        chain = bridge.continuity != "continuous"
+        data = ModeData(int(_kernel.ShapeKind.SPAN_SINES if chain else _kernel.ShapeKind.MODE_TABLE),
+                        float(bridge.length), bridge.chain_wavenumbers(modes) if chain else np.zeros(N), Mb, Cb, Kb,
                         np.ascontiguousarray(meta), np.ascontiguousarray(geom),
                         np.ascontiguousarray(tab.values, dtype=float),
                         np.ascontiguousarray(bridge.mode_shapes(mids, modes)), np.ascontiguousarray(mid_m))

@@ -215,6 +215,15 @@ class MultiSpanBridge:
         L = np.asarray(self.spans)
         return (np.outer(1.0 / L, j * np.pi) ** 2 * np.sqrt(self.span_EI / self.span_mass)[:, None]).ravel()
 
+    def chain_wavenumbers(self, modes: int) -> np.ndarray:
+        """``(N,)``: ``j pi / L_s`` [1/m] of each modal coordinate of a chain, span-major (span ``s``'s modes
+        are ``sin(j pi (x - x_s) / L_s)`` there, ``x_s`` its left support, zero elsewhere); a
+        continuous beam's modes are not sines of its spans (ValueError)."""
+        if self._continuous:
+            raise ValueError("a continuous beam's mode shapes are not sines of its spans")
+        j = np.arange(1, _modes(modes) + 1)
+        return np.outer(1.0 / np.asarray(self.spans, dtype=float), j * np.pi).ravel()
+
     def natural_frequencies(self, modes: int) -> np.ndarray:
         """``f_j = omega_j / 2 pi`` [Hz]."""
         return self.circular_frequencies(modes) / (2.0 * np.pi)
