@@ -207,11 +207,15 @@ def _e2e_runs(study_path):
 
 
 def kernel_time(vehicle, runs, solver):
-    """Seconds spent inside the compiled kernel for ``runs`` (:func:`vbi_study.batch.kernel_seconds`)."""
+    """Seconds spent inside the compiled kernel for ``runs`` (:func:`vbi_study.batch.kernel_seconds`),
+    in calls of :data:`~vbi_study.pipeline.runner.MAX_BATCH` runs as a worker takes a large
+    study's batches (one call over every run is up to 15 % slower per run here)."""
     from ..batch import kernel_seconds
+    from .runner import MAX_BATCH
 
     t0 = kernel_seconds()
-    crossing_peaks(vehicle, runs, solver, extended=True)
+    for i in range(0, len(runs), MAX_BATCH):
+        crossing_peaks(vehicle, runs[i:i + MAX_BATCH], solver, extended=True)
     return kernel_seconds() - t0
 
 
@@ -219,8 +223,9 @@ def end_to_end(modes, count, repeats, n_base, tmp):
     """``vbi-study run --jobs 1`` on ``count`` runs of the paper case, each at its own speed:
     ``(e2e per run, kernel per run, baseline per run)`` [s], each an array over the repeats.  The
     start-up (the same command on a one-run study) is subtracted from every wall time.  Each repeat
-    measures all three one after the other, so that a ratio of one repeat compares times taken
-    under the same load of the machine."""
+    measures all three one after the other, the kernel once before and once after the end-to-end
+    run (its time the mean of the two), so that a ratio of one repeat compares times taken under
+    the same load of the machine, also while that load drifts."""
     tmp = Path(tmp)
     big, one = tmp / f"e2e-{modes}-{count}.yaml", tmp / f"e2e-{modes}-1.yaml"
     big.write_text(E2E_STUDY.format(modes=modes, count=count))
@@ -232,10 +237,11 @@ def end_to_end(modes, count, repeats, n_base, tmp):
     picks = [runs[i] for i in np.linspace(0, count - 1, n_base).astype(int)]
     e2e, kern, base = [], [], []
     for _ in range(repeats):
+        before = kernel_time(vehicle, runs, solver)
         start = run_cli(["run", str(one)] + args)[0]
         wall = run_cli(["run", str(big)] + args)[0]
         e2e.append((wall - start) / (count - 1))
-        kern.append(kernel_time(vehicle, runs, solver) / count)
+        kern.append(0.5 * (before + kernel_time(vehicle, runs, solver)) / count)
         t0 = time.perf_counter()
         for bridge, v, a, irr, _, approach in picks:
             simulate_reference(vehicle, bridge, v, acceleration=a, irregularity=irr, solver=solver,
@@ -384,8 +390,10 @@ def run_benchmarks(quick=False, output="results/benchmarks.md"):
               "(`E2E_STUDY` in `vbi_study/pipeline/bench.py`; the study default tail of three periods of mode 1). "
               "Per run: the wall time of `vbi-study run STUDY --jobs 1 --force` (a subprocess: loading, "
               "expansion, the worker process, Parquet written) less the same command on a one-run study "
-              "(start-up), over the runs. Kernel: the time inside the compiled kernel for the same runs, in this "
-              "process. Baseline: `vbi_study.reference` on 8 of the runs, in this process. Each row is repeated "
+              "(start-up), over the runs. Kernel: the time inside the compiled kernel for the same runs in the "
+              "same batches of `MAX_BATCH` runs, in this process, timed just before and just after the "
+              "end-to-end run (the mean of the two). Baseline: "
+              "`vbi_study.reference` on 8 of the runs, in this process. Each row is repeated "
               f"{E2E_REPEATS} times (`E2E_REPEATS`), every repeat timing the three one after the other; the "
               "overhead (end to end over kernel, less 1) and the ratio (baseline over end to end) are the medians "
               "of the repeats' own ratios.", "",

@@ -160,13 +160,17 @@ def _pending(cases_fn, done, grid_cols):
     return seen, sorted(columns), n_pending
 
 
+#: the most runs in one batch (what one worker task computes and one store part holds)
+MAX_BATCH = 2000
+
+
 def _pool(jobs, n_pending, batch_size, backend):
     """``(workers, batch size)``: all cores by default, about four batches per worker (at most
     2000 runs each), one worker for a small study (it starts faster and stores in grid order)."""
     ncpu = os.cpu_count() or 1
     n_jobs = ncpu if jobs in (None, -1, 0) else max(1, int(jobs))
     if batch_size is None:
-        batch_size = max(1, min(2000, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
+        batch_size = max(1, min(MAX_BATCH, math.ceil(n_pending / (4 * n_jobs)))) if n_pending else 1
     n_jobs = max(1, min(n_jobs, math.ceil(n_pending / batch_size) if n_pending else 1))
     if backend == "loky" and n_pending <= 16:
         n_jobs = 1
