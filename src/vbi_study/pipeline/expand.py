@@ -15,7 +15,7 @@ import itertools
 import json
 from dataclasses import dataclass
 
-from .identity import canonical, hash_fragments, identity_fragment
+from .identity import canonical, fragment_hasher, identity_fragment
 from .resolve import SECTIONS, dip_span, resolve_section, set_path
 
 
@@ -32,7 +32,7 @@ def iter_runs(study):
     seed0 = raw_irr.get("seed", 0) if isinstance(raw_irr, dict) else 0
     memo: dict = {}
     base_frag = {k: canonical(v) for k, v in study.base.items()}
-    ident = identity_fragment(study.histories)
+    run_hash = fragment_hasher(tuple(base_frag), identity_fragment(study.histories))  # (a run's keys are the base's)
 
     def section(name, patch, span):
         key = (name, json.dumps(patch, sort_keys=True, default=str), span)
@@ -63,20 +63,20 @@ def iter_runs(study):
                     frag[head] = canonical(v)
         if "bridge" in patches:
             case["bridge"], frag["bridge"] = section("bridge", patches["bridge"], None)
-        span = dip_span(case["bridge"])
         for name in ("vehicle", "solver"):
             if name in patches:
                 case[name], frag[name] = section(name, patches[name], None)
         if "irregularity" in patches or ("bridge" in patches and case["irregularity"].get("kind") == "cosine-dip"
                                          and dip_follows_span):
-            case["irregularity"], frag["irregularity"] = section("irregularity", patches.get("irregularity", []), span)
+            case["irregularity"], frag["irregularity"] = section("irregularity", patches.get("irregularity", []),
+                                                                 dip_span(case["bridge"]))
         for s in range(study.seeds):
             c, f = case, frag
             if study.seeds > 1:
                 c = dict(case, irregularity=dict(case["irregularity"], seed=int(seed0) + s))
                 f = dict(frag, irregularity=canonical(c["irregularity"]))
                 gv = dict(gv, **{"irregularity.seed": int(seed0) + s})
-            yield hash_fragments(f, ident), dict(gv), c
+            yield run_hash(f), gv, c  # (gv: a new dict per run, as c)
 
 
 @dataclass(frozen=True)

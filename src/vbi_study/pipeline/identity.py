@@ -38,8 +38,25 @@ def identity_fragment(histories: bool) -> str:
 
 def hash_fragments(frag: dict, ident: str) -> str:
     """The run id of a case given as the :func:`canonical` text of each top-level key."""
-    text = "{" + ",".join(f'"{k}":{frag[k]}' for k in sorted(frag)) + f',"~identity":{ident}' + "}"
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return fragment_hasher(tuple(frag), ident)(frag)
+
+
+def fragment_hasher(keys, ident: str):
+    """:func:`hash_fragments` for cases whose top-level keys are ``keys`` (the expansion's: every
+    run of a study has the same), with the key order and the text around the fragments worked
+    out once: ``hasher(frag) == hash_fragments(frag, ident)``."""
+    order = sorted(keys)
+    heads = [f'"{k}":' for k in order]
+    tail = f',"~identity":{ident}' + "}"
+    sha = hashlib.sha256
+
+    def hasher(frag: dict) -> str:
+        if len(frag) != len(order):
+            return fragment_hasher(tuple(frag), ident)(frag)
+        text = "{" + ",".join([h + frag[k] for h, k in zip(heads, order)]) + tail
+        return sha(text.encode()).hexdigest()[:16]
+
+    return hasher
 
 
 def run_id(case: dict, histories: bool = False) -> str:

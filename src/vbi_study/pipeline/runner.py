@@ -180,11 +180,12 @@ def _pool(jobs, n_pending, batch_size, backend):
 def _batches(cases_fn, done, batch_size):
     """Stream batches of pending runs (memory stays flat however large the grid)."""
     emitted, batch = set(), []
+    names: dict = {}  # grid key -> its column (the same few keys in every run)
     for rid, gv, case in cases_fn():
         if rid in done or rid in emitted:
             continue
         emitted.add(rid)
-        batch.append((rid, case, {column_name(k): v for k, v in gv.items()}))
+        batch.append((rid, case, {names.get(k) or names.setdefault(k, column_name(k)): v for k, v in gv.items()}))
         if len(batch) == batch_size:
             yield batch
             batch = []
