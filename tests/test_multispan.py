@@ -1,9 +1,11 @@
-"""Multi-span bridges through the kernel: the mode table it interpolates, the chain of simply
-supported spans, the batch path and the pipeline.
+"""Multi-span bridges through the kernel: the mode table it interpolates (continuous beams), the
+chain of simply supported spans (each span's sines, solved over the window of modes under the
+vehicle), the batch path and the pipeline.
 
 References that share no code with the kernel: the sine path of one span (closed form, angle
 addition), ``vbi_study.reference`` evaluating the exact closed-form shapes of ``spans.py`` with
-full matrices (the kernel interpolates a quintic Hermite table instead), single-span runs shifted
+full matrices (for a continuous beam the kernel interpolates a quintic Hermite table instead),
+single-span runs shifted
 in time (a chain of independent spans), and the static influence lines of
 ``tests/continuous_beam.py``.
 """
@@ -67,7 +69,8 @@ def test_one_span_table_equals_sines(n, irr):
 ], ids=["2-continuous", "3-continuous-per-span", "2-chain"])
 @pytest.mark.parametrize("method", ["wilson-theta", "newmark"])
 def test_kernel_equals_full_matrices_with_exact_shapes(bridge, method):
-    """The kernel (condensed algebra, interpolated shapes) against the full-matrix reference that
+    """The kernel (condensed algebra; interpolated shapes on a continuous beam, span sines and
+    the window of modes on a chain) against the full-matrix reference that
     evaluates the exact closed-form shapes and their derivatives at the axles: every peak and the
     whole state history.  Observed <= 6.5e-12 (peaks), 3.9e-13 (states), 5.6e-14 (contact
     forces) relative; limit 1e-9 as for one span."""
@@ -77,6 +80,36 @@ def test_kernel_equals_full_matrices_with_exact_shapes(bridge, method):
     assert _worst(a.peaks(), b.peaks()) < 1e-9
     assert np.max(np.abs(a.q - b.q)) < 1e-9 * np.max(np.abs(b.q))
     assert np.nanmax(np.abs(a.contact - b.contact)) < 1e-9 * np.nanmax(np.abs(b.contact))
+
+
+@pytest.mark.parametrize("case", ["span-without-axle", "many-modes", "mixed-train"])
+def test_chain_window_equals_full_matrices(case):
+    """The one-run kernel solves a chain over the window of modes of the spans that carry an
+    axle (the other modes by their diagonal equation) with each span's closed-form sines; the
+    full-matrix reference assembles every mode with the exact shapes.  The window's edges: a 4 m
+    span between the bogies that no axle is on while the window reaches across it, 5 modes on
+    each of 3 spans (15 modal coordinates: the window's block is dense when the rank covers it,
+    Woodbury when it does not), and a mixed train (a 6-DOF car with primary suspension, a moving
+    force, the paper car: the cars' blocks of different sizes).  Observed <= 5.5e-13 (peaks),
+    4.7e-13 (states), 1.2e-14 (contact forces) relative; limit 1e-9 as for one span."""
+    from dataclasses import replace
+
+    from vbi_study.vehicles import Train
+
+    chain = dict(E=BR.E, I=BR.I, mass=BR.mass, damping_ratio=0.02, continuity="simply-supported")
+    vehicle, bridge, n = {
+        "span-without-axle": (CAR, MultiSpanBridge(spans=(12.0, 4.0, 12.0), **chain), 3),
+        "many-modes": (CAR, MultiSpanBridge(spans=(15.0, 20.0, 15.0), **chain), 5),
+        "mixed-train": (Train((replace(CAR, k1=4.0e8, c1=2.0e4), MovingForces((0.0,), (1.0e5,)), CAR), gaps=2.0),
+                        MultiSpanBridge(spans=(10.0, 12.0, 10.0), **chain), 3),
+    }[case]
+    s = SolverSettings(modes=n, dt=0.002)
+    a = simulate(vehicle, bridge, 27.78, solver=s, irregularity=DIP)
+    r = simulate_reference(vehicle, bridge, 27.78, solver=s, irregularity=DIP)
+    assert a.q.shape[1] - bridge.mode_count(n) in (2, 8)
+    assert _worst(a.peaks(), r.peaks()) < 1e-9
+    assert np.max(np.abs(a.q - r.q)) < 1e-9 * np.max(np.abs(r.q))
+    assert np.nanmax(np.abs(a.contact - r.contact)) < 1e-9 * np.nanmax(np.abs(r.contact))
 
 
 def test_primary_suspension_car_on_a_continuous_deck_equals_full_matrices():

@@ -10,8 +10,10 @@ step therefore
    ``diag + P Q^T`` with one rank-1 term per axle on the span,
 3. eliminates every car's block, 2x2 or 6x6, its inverse precomputed (static condensation: one
    more rank-1 term per car DOF coupled to the modes: two per car, the four bogie rows of a 6x6),
-4. factorises the ``n x n`` modal block (Woodbury when the rank is below ``n``, else LU with
-   partial pivoting), and
+4. factorises the modal block of the window of modes that can be non-zero under an axle (every
+   mode of one span or a continuous beam; a chain's spans under the vehicle; the other modes'
+   equations are diagonal) (Woodbury when the rank is below the window's size, else LU with
+   partial pivoting; the lockstep kernel takes every mode), and
 5. solves, updates and post-processes every run that shares these matrices.
 
 Runs that share vehicle, bridge, speed, acceleration and time step have the same matrices at
@@ -322,7 +324,7 @@ def _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a):
     r0 = mt_meta[sp, MT_ROW] + ic
     jlo = mt_meta[sp, MT_JLO]
     for j in range(jlo, mt_meta[sp, MT_JHI]):
-        w = j - jlo  # the table holds each span's window of modes (a chain's table stays small)
+        w = j - jlo  # the table holds each span's window of modes
         f0 = mt_val[r0, w, 0]
         g0 = mt_val[r0, w, 1]
         k0 = mt_val[r0, w, 2]
@@ -1309,7 +1311,7 @@ def lanes_work(na, n, N, ncar, nsec, nspan):
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, **NOALIAS)
 def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out, linit, bridge, sections,
                  vehicle, lkind, lpar, tab, ltab_ptr, ltab_len, U0, V0, A0, full_out, pivot_min, pk, secmx, bad, w):
-    """:data:`LANES` runs that share the bridge (sine modes of one span, or mode tables), the
+    """:data:`LANES` runs that share the bridge (sine modes of one span, a chain's span sines or a mode table), the
     vehicle (cars of two DOFs, or moving forces) and the time step, each at its own speed,
     acceleration, approach and surface, marched in lockstep: the same operations as
     :func:`_march` on one run, with every run's matrices of its own and the run as the innermost
@@ -1419,7 +1421,7 @@ def _march_lanes(scheme, lv0, lacc, lk_entry, lnsteps, lt_end, lcar_in, lcar_out
                 anyact[a] = on
                 if not on:
                     continue
-                if shape != ShapeKind.SINE:  # a mode table: run by run, the modes of the axle's span
+                if shape != ShapeKind.SINE:  # span sines or a table: run by run, the modes of the axle's span
                     for l in range(nl):
                         jl = jh = 0
                         if actl[a, l] > 0.0:

@@ -505,16 +505,20 @@ def bridge_modes(bridge, modes: int) -> ModeData:
                         np.array([[0.0, bridge.span]]), np.zeros((2, N, 3)), mid[None, :],
                         (bridge.EI * kw * kw * mid)[None, :])
     else:
-        tab = bridge.mode_table(modes, compact=True)
         jlo, jhi = bridge.mode_windows(modes)
-        meta = np.stack([tab.row, tab.cells, jlo, jhi], axis=1).astype(np.int64)
-        geom = np.stack([tab.start, tab.h], axis=1).astype(float)
         mid_m = -bridge.span_EI[:, None] * bridge.mode_shapes(mids, modes, derivative=2)
-        chain = bridge.continuity != "continuous"
-        data = ModeData(int(_kernel.ShapeKind.SPAN_SINES if chain else _kernel.ShapeKind.MODE_TABLE),
-                        float(bridge.length), bridge.chain_wavenumbers(modes) if chain else np.zeros(N), Mb, Cb, Kb,
-                        np.ascontiguousarray(meta), np.ascontiguousarray(geom),
-                        np.ascontiguousarray(tab.values, dtype=float),
+        if bridge.continuity == "continuous":  # the beam's shapes from its table
+            tab = bridge.mode_table(modes, compact=True)
+            shape, kw, values = _kernel.ShapeKind.MODE_TABLE, np.zeros(N), tab.values
+            meta = np.stack([tab.row, tab.cells, jlo, jhi], axis=1)
+            geom = np.stack([tab.start, tab.h], axis=1)
+        else:  # a chain: each span's sines (no table: the kernel reads the spans' starts and windows)
+            shape, kw, values = _kernel.ShapeKind.SPAN_SINES, bridge.chain_wavenumbers(modes), np.zeros((2, 1, 3))
+            meta = np.stack([np.zeros_like(jlo), np.ones_like(jlo), jlo, jhi], axis=1)
+            geom = np.stack([bridge.supports[:-1], np.asarray(bridge.spans, dtype=float)], axis=1)
+        data = ModeData(int(shape), float(bridge.length), kw, Mb, Cb, Kb,
+                        np.ascontiguousarray(meta, dtype=np.int64), np.ascontiguousarray(geom, dtype=float),
+                        np.ascontiguousarray(values, dtype=float),
                         np.ascontiguousarray(bridge.mode_shapes(mids, modes)), np.ascontiguousarray(mid_m))
     for a in data[2:]:
         a.flags.writeable = False

@@ -1,5 +1,6 @@
 """Bridges of several spans: a continuous beam over pinned supports, or a chain of simply
-supported spans (a viaduct).  Mode shapes in closed form, and a table the kernel interpolates.
+supported spans (a viaduct).  Mode shapes in closed form, and (continuous beams) a table the
+kernel interpolates; the kernel evaluates a chain's sines directly.
 
 Sign convention as everywhere in vbi-study: deflection ``y`` downward positive, measured from
 static equilibrium; ``x`` [m] runs from the left end of the bridge (where the vehicle enters,
