@@ -212,9 +212,8 @@ class MultiSpanBridge:
         modes = _modes(modes)
         if self._continuous:
             return _continuous_solution(*self._key(), modes)[0].copy()
-        j = np.arange(1, modes + 1)
-        L = np.asarray(self.spans)
-        return (np.outer(1.0 / L, j * np.pi) ** 2 * np.sqrt(self.span_EI / self.span_mass)[:, None]).ravel()
+        kw = self.chain_wavenumbers(modes).reshape(self.n_spans, modes)
+        return (kw ** 2 * np.sqrt(self.span_EI / self.span_mass)[:, None]).ravel()
 
     def chain_wavenumbers(self, modes: int) -> np.ndarray:
         """``(N,)``: ``j pi / L_s`` [1/m] of each modal coordinate of a chain, span-major (span ``s``'s modes

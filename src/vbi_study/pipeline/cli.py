@@ -10,7 +10,7 @@ import click
 from ..design import DEFAULT_STATISTIC, STATISTICS, statistic
 
 from .. import __version__
-from .columns import split_warnings, warning_counts
+from .columns import split_warnings, warning_kinds
 
 
 def _fail(message: str, code: int = 2):
@@ -115,7 +115,7 @@ def _warnings_text(texts):
     """(``"; 246 with ResolutionWarning"``, [first message of each kind]) for the summary line;
     with -v every distinct message.  ``texts``: the ok runs' ``{warnings text: runs}``
     (:func:`~.columns.warning_texts`)."""
-    counts = warning_counts(None, texts)
+    counts = warning_kinds(texts)
     inline = "".join(f"; {n} with {kind}" for kind, (n, _) in counts.items())
     lines = [f"  first {first}" for _, (_, first) in counts.items()]
     if _verbosity() >= 1 and counts:

@@ -267,12 +267,16 @@ def warning_texts(df) -> dict:
     return dict(zip(texts, np.bincount(codes, minlength=len(texts)).tolist()))
 
 
-def warning_counts(df, texts: dict | None = None) -> dict:
-    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column (or over
-    ``texts``, a :func:`warning_texts` mapping), where the kind is the warning class stored
-    before each message (``ResolutionWarning: ...``)."""
+def warning_counts(df) -> dict:
+    """``{kind: (runs with it, first message)}`` over the rows' ``warnings`` column, where the kind
+    is the warning class stored before each message (``ResolutionWarning: ...``)."""
+    return warning_kinds(warning_texts(df))
+
+
+def warning_kinds(texts: dict) -> dict:
+    """:func:`warning_counts` of a :func:`warning_texts` mapping."""
     out: dict = {}
-    for text, rows in (warning_texts(df) if texts is None else texts).items():
+    for text, rows in texts.items():
         seen = set()
         for msg in split_warnings(text):
             head = msg.split(":", 1)[0]

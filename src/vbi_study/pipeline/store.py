@@ -313,17 +313,13 @@ class Store:
         append, whose line it adds: a study of many batches would otherwise parse the whole
         journal at every commit (quadratic in the batches)."""
         try:
-            fd = os.open(self.journal_path, os.O_RDONLY)
+            with open(self.journal_path, "rb") as fh:
+                key = _file_key(os.fstat(fh.fileno()))  # (before the read: a later append only makes it stale)
+                if self._parsed is not None and self._parsed[0] == key:
+                    return list(self._parsed[1])
+                data = fh.read()
         except FileNotFoundError:
             return []
-        try:
-            key = _file_key(os.fstat(fd))  # (before the read: a later append only makes the key stale)
-            if self._parsed is not None and self._parsed[0] == key:
-                return list(self._parsed[1])
-            with os.fdopen(os.dup(fd), "rb") as fh:
-                data = fh.read()
-        finally:
-            os.close(fd)
         out = []
         for line in data.split(b"\n"):
             if not line.strip():

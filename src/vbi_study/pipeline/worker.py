@@ -172,11 +172,8 @@ def run_peaks_batch(items, memo=None):
     memo = memo or _Memo()
     failed: list = []
     groups: dict = {}
-    keys = memo.store
     for item in items:
-        case = item[1]
-        key = keys.get(("batch-key", id(case["vehicle"]), case["gravity"], id(case["solver"])))
-        groups.setdefault(key or _batch_key(case, memo), []).append(item)
+        groups.setdefault(_batch_key(item[1], memo), []).append(item)
     cols: dict[str, list] = {"run_id": [], "warnings": [], "n_steps": [], "elapsed_s": []}
     metrics = []
 
@@ -351,13 +348,9 @@ def run_batch(items, histories: bool):
     memo = _Memo()
     fast, slow = [], []
     where = {}  # run id -> (case, grid columns)
-    takes: dict = {}  # irregularity section id -> whether its runs take the batch kernel
     for rid, case, gcols in items:
         where[rid] = (case, gcols)
-        t = takes.get(id(case["irregularity"]))
-        if t is None:  # (memo holds the section: its id stays unique)
-            t = takes[id(case["irregularity"])] = takes_batch_kernel(case, histories, memo)
-        (fast if t else slow).append((rid, case))
+        (fast if takes_batch_kernel(case, histories, memo) else slow).append((rid, case))
     part = run_peaks_batch(fast, memo) if fast else Part()
     part.rows.extend(run_one(rid, case, histories) for rid, case in slow)
     for row, _ in part.rows:
