@@ -284,7 +284,9 @@ def _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, d
     c1 = np.cos(kw[jlo] * xi)
     sj = s1
     cj = c1
-    for j in range(jlo, mt_meta[sp, MT_JHI]):
+    # (unsigned: a signed index costs each of the four arrays numba's wrap-around of negative
+    # indices in the loop, about a tenth of a chain's step)
+    for j in range(np.uint64(jlo), np.uint64(mt_meta[sp, MT_JHI])):
         phi[a, j] = sj
         dphi[a, j] = kw[j] * cj
         ddphi[a, j] = -kw[j] * kw[j] * sj
@@ -330,8 +332,8 @@ def _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a):
     c4 = (-24.0 * u + 84.0 * u2 - 60.0 * u3) / h
     c5 = 3.0 * u - 12.0 * u2 + 10.0 * u3
     r0 = mt_meta[sp, MT_ROW] + ic
-    jlo = mt_meta[sp, MT_JLO]
-    for j in range(jlo, mt_meta[sp, MT_JHI]):
+    jlo = np.uint64(mt_meta[sp, MT_JLO])
+    for j in range(jlo, np.uint64(mt_meta[sp, MT_JHI])):  # (unsigned, as in _span_shapes)
         w = j - jlo  # the table holds each span's window of modes
         f0 = mt_val[r0, w, 0]
         g0 = mt_val[r0, w, 1]
@@ -517,7 +519,9 @@ def _peaks(ir, i1, to, t_end, full, U, Acc, Q, peaks, P, act, adof, cdof, car_in
             sms = secmx[ir, s0:s0 + m]
             bd = 0.0
             ba = 0.0
-            for j in range(jl, jh):
+            # (unsigned: with a signed index numba's negative-index wrap-around turns this loop into
+            # gathers; a bound, so its sum order is free)
+            for j in range(np.uint64(jl), np.uint64(jh)):
                 bd += abs(U[ir, i1, nd + j]) * pmx[sp, j]
                 ba += abs(Acc[ir, i1, nd + j]) * pmx[sp, j]
             if not (bd * (1.0 + 1e-9) < md):
@@ -774,11 +778,11 @@ def _axle_shapes(bridge, offs, kw2, so, co, s, lo, hi, full, pidx, act, aspan, p
         for ia in range(lo, hi):
             a = ia if full else pidx[ia]
             if act[a]:
-                for j in range(wlo, mt_meta[aspan[a], MT_JLO]):
+                for j in range(np.uint64(wlo), np.uint64(mt_meta[aspan[a], MT_JLO])):  # (unsigned)
                     phi[a, j] = 0.0
                     dphi[a, j] = 0.0
                     ddphi[a, j] = 0.0
-                for j in range(mt_meta[aspan[a], MT_JHI], whi):
+                for j in range(np.uint64(mt_meta[aspan[a], MT_JHI]), np.uint64(whi)):
                     phi[a, j] = 0.0
                     dphi[a, j] = 0.0
                     ddphi[a, j] = 0.0
