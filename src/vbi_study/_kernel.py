@@ -280,18 +280,23 @@ def _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, d
     sp = _span_of(mt_geom, nspan, xa)
     jlo = mt_meta[sp, MT_JLO]
     xi = xa - mt_geom[sp, 0]
-    s1 = np.sin(kw[jlo] * xi)  # (the span's first mode: kw_j = j kw_jlo)
-    c1 = np.cos(kw[jlo] * xi)
+    _span_sines(mt_meta, kw, sp, np.sin(kw[jlo] * xi), np.cos(kw[jlo] * xi), phi, dphi, ddphi, a)
+    return sp
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
+def _span_sines(mt_meta, kw, sp, s1, c1, phi, dphi, ddphi, a):
+    """Row ``a`` of phi, phi', phi'' of span ``sp``'s modes ``sin(j kw_jlo xi)`` from ``s1, c1`` =
+    sin, cos of its first mode's angle ``kw_jlo xi`` (``kw_j = j kw_jlo``), by angle addition."""
     sj = s1
     cj = c1
     # (unsigned: a signed index costs each of the four arrays numba's wrap-around of negative
     # indices in the loop, about a tenth of a chain's step)
-    for j in range(np.uint64(jlo), np.uint64(mt_meta[sp, MT_JHI])):
+    for j in range(np.uint64(mt_meta[sp, MT_JLO]), np.uint64(mt_meta[sp, MT_JHI])):
         phi[a, j] = sj
         dphi[a, j] = kw[j] * cj
         ddphi[a, j] = -kw[j] * kw[j] * sj
         sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
-    return sp
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
@@ -597,6 +602,7 @@ def integrate(scheme, crossing, bridge, sections, vehicle, surfaces, state, reco
     dm = vehicle.Mv2.shape[1]
     nsec = sections.x.shape[0]
     work = np.zeros(n * (2 * kmax + n + 2 + 2 * max(nd, 1) + 3 * na + bridge.mt_meta.shape[0]) + kmax * (kmax + 1)
+                    + 2 * bridge.mt_meta.shape[0] * na
                     + 4 * N + 11 * na + 3 * dm * dm * max(ncar, 1) + 3 * dm * dm
                     + (n + 2 + state.U.shape[0]) * nsec + 2 * n)
     ipiv = np.zeros(max(n, kmax), dtype=np.int64)
@@ -716,11 +722,13 @@ def _rigid_step(scheme, coef, vehicle, nd, Dl, U, V, Acc, Q, ir, i0, i1, record,
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
-def _axle_shapes(bridge, offs, kw2, so, co, s, lo, hi, full, pidx, act, aspan, phi, dphi, ddphi):
+def _axle_shapes(bridge, offs, kw2, so, co, sso, cso, s, lo, hi, full, pidx, act, aspan, phi, dphi, ddphi):
     """Axle positions and mode shapes at one time level, the leading axle at ``s`` [m]: for each
     axle of ``lo..hi`` (all, or the listed ``pidx``) whether it is on the bridge (``act``) and
     ``phi, phi', phi''`` there (one span's sines by angle addition from one sine/cosine pair, with
-    ``so, co`` of ``kw_0 offs``; else each span's closed form or table, its span in ``aspan``).
+    ``so, co`` of ``kw_0 offs``; a chain's spans likewise, one pair per span under the vehicle
+    and ``sso, cso`` of ``kw_jlo offs`` per span and axle; else each span's table), its span in
+    ``aspan``.
     Returns ``(on, wlo, whi)``: whether some axle is on the bridge, and the window of modes that
     can be non-zero under an axle (every mode of one span or a continuous beam; on a chain of
     spans only those of the spans under the vehicle), with the other spans' modes inside the
@@ -743,6 +751,9 @@ def _axle_shapes(bridge, offs, kw2, so, co, s, lo, hi, full, pidx, act, aspan, p
         cs = 1.0
     wlo = n
     whi = 0
+    psp = -1  # the span of the last sine pair (sp_s, cp_s: at the leading axle's position s)
+    sp_s = 0.0
+    cp_s = 1.0
     for ia in range(lo, hi):
         a = ia if full else pidx[ia]
         xa = s - offs[a]
@@ -760,6 +771,19 @@ def _axle_shapes(bridge, offs, kw2, so, co, s, lo, hi, full, pidx, act, aspan, p
                     dphi[a, j] = kw[j] * cj
                     ddphi[a, j] = -kw2[j] * sj
                     sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
+            elif shape == ShapeKind.SPAN_SINES:
+                # kw_jlo (xa - x_sp) = kw_jlo (s - x_sp) - kw_jlo offs_a: one sine pair per span
+                sp = _span_of(mt_geom, nspan, xa)
+                if sp != psp:
+                    ang = kw[mt_meta[sp, MT_JLO]] * (s - mt_geom[sp, 0])
+                    sp_s = np.sin(ang)
+                    cp_s = np.cos(ang)
+                    psp = sp
+                _span_sines(mt_meta, kw, sp, sp_s * cso[sp, a] - cp_s * sso[sp, a],
+                            cp_s * cso[sp, a] + sp_s * sso[sp, a], phi, dphi, ddphi, a)
+                aspan[a] = sp
+                wlo = min(wlo, mt_meta[sp, MT_JLO])
+                whi = max(whi, mt_meta[sp, MT_JHI])
             else:
                 sp = _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, ddphi, a)
                 aspan[a] = sp
@@ -1212,6 +1236,8 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
     da = work[o:o + nsec]; o += nsec
     Dm = work[o:o + dm * dm * max(ncar, 1)].reshape((max(ncar, 1), dm * dm)); o += dm * dm * max(ncar, 1)
     nspan = mt_meta.shape[0]
+    sso = work[o:o + nspan * na].reshape((nspan, na)); o += nspan * na  # sin, cos of kw_jlo offs per span
+    cso = work[o:o + nspan * na].reshape((nspan, na)); o += nspan * na
     pmx = work[o:o + nspan * n].reshape((nspan, n)); o += nspan * n  # largest |phi_j| on each span's sections
     kw2 = work[o:o + n]; o += n
     spsec = nsec // nspan  # deck sections per span (stored span by span)
@@ -1236,6 +1262,9 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
+        for sp in range(nspan):
+            sso[sp, a] = np.sin(kw[mt_meta[sp, MT_JLO]] * offs[a])
+            cso[sp, a] = np.cos(kw[mt_meta[sp, MT_JLO]] * offs[a])
     nmid = mid_phi.shape[0]
     for ir in range(NR):
         for i in range(N_PEAKS):
@@ -1309,8 +1338,8 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
                 lo, hi = pptr[a1], pptr[a1 + 1]
             s = v0 * te + 0.5 * acc * te * te
             v = v0 + acc * te
-            on, wlo, whi = _axle_shapes(bridge, offs, kw2, so, co, s, lo, hi, full, pidx, act, aspan, phi, dphi,
-                                        ddphi)
+            on, wlo, whi = _axle_shapes(bridge, offs, kw2, so, co, sso, cso, s, lo, hi, full, pidx, act, aspan,
+                                        phi, dphi, ddphi)
             # the coupling and the solve run over the window alone: a mode outside it has no
             # axle on its span, so its equation is the diagonal one, and a chain of spans pays
             # for the spans under the vehicle, not for all of them.  (The window's loops count in
