@@ -286,8 +286,9 @@ def _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, d
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath=FAST, inline="always")
 def _span_sines(mt_meta, kw, sp, s1, c1, phi, dphi, ddphi, a):
-    """Row ``a`` of phi, phi', phi'' of span ``sp``'s modes ``sin(j kw_jlo xi)`` from ``s1, c1`` =
-    sin, cos of its first mode's angle ``kw_jlo xi`` (``kw_j = j kw_jlo``), by angle addition."""
+    """Row ``a`` of phi, phi', phi'' of span ``sp``'s modes ``j = jlo..jhi-1``, ``sin(m kw_jlo xi)``
+    with ``m = j - jlo + 1`` (``kw_j = m kw_jlo``), from ``s1, c1`` = sin, cos of its first mode's
+    angle ``kw_jlo xi``, by angle addition."""
     sj = s1
     cj = c1
     # (unsigned: a signed index costs each of the four arrays numba's wrap-around of negative
@@ -338,7 +339,7 @@ def _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a):
     c5 = 3.0 * u - 12.0 * u2 + 10.0 * u3
     r0 = mt_meta[sp, MT_ROW] + ic
     jlo = np.uint64(mt_meta[sp, MT_JLO])
-    for j in range(jlo, np.uint64(mt_meta[sp, MT_JHI])):  # (unsigned, as in _span_shapes)
+    for j in range(jlo, np.uint64(mt_meta[sp, MT_JHI])):  # (unsigned, as in _span_sines)
         w = j - jlo  # the table holds each span's window of modes
         f0 = mt_val[r0, w, 0]
         g0 = mt_val[r0, w, 1]
