@@ -218,3 +218,34 @@ def test_run_reports_a_reference_table_it_cannot_print(tmp_path):
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if "cannot print the reference table" in ln]
     assert len(lines) == 1 and "no_such_column" in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def test_finished_batches_are_stored_in_submission_order():
+    """Futures finished together come back from the engine as a set, in no set order; the runner
+    stores them in the order it submitted them (else the rows' order and the summary's first
+    warning change from one run of a study to the next).  The fake engine returns every pending
+    future at once, newest first."""
+    from vbi_study.pipeline import runner
+
+    class Engine:
+        def __init__(self):
+            self.n = 0
+
+        def submit(self, fn, batch, histories, input_dir):
+            self.n += 1
+            return ("future", self.n)
+
+        def wait(self, futures):
+            return list(reversed(list(futures)))
+
+        def result(self, fut, batch, histories, input_dir):
+            return batch
+
+    class Signals:  # (the runner holds signals while it stores a batch)
+        def write(self, fn):
+            fn()
+
+    stored = []
+    batches = iter([[1], [2], [3], [4], [5]])
+    runner._drive(Engine(), batches, 2, False, None, Signals(), stored.append)
+    assert stored == [[1], [2], [3], [4], [5]]

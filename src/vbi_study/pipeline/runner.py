@@ -207,7 +207,10 @@ def _drive(engine, source, n_jobs, histories, input_dir, signals, store_batch):
             pending[engine.submit(execute_batch, b, histories, input_dir)] = b
         if not pending:
             break
-        for fut in engine.wait(pending):
+        # the finished futures come as a set: taken in submission order, the store's rows (and the
+        # summary's first warning) do not depend on the set's order when several finish together
+        done = engine.wait(pending)
+        for fut in [f for f in pending if f in done]:
             b = pending.pop(fut)
             result = engine.result(fut, b, histories, input_dir)
             signals.write(lambda: store_batch(result))
