@@ -772,21 +772,19 @@ def _axle_shapes(bridge, offs, kw2, so, co, sso, cso, s, lo, hi, full, pidx, act
                     dphi[a, j] = kw[j] * cj
                     ddphi[a, j] = -kw2[j] * sj
                     sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
-            elif shape == ShapeKind.SPAN_SINES:
-                # kw_jlo (xa - x_sp) = kw_jlo (s - x_sp) - kw_jlo offs_a: one sine pair per span
-                sp = _span_of(mt_geom, nspan, xa)
-                if sp != psp:
-                    ang = kw[mt_meta[sp, MT_JLO]] * (s - mt_geom[sp, 0])
-                    sp_s = np.sin(ang)
-                    cp_s = np.cos(ang)
-                    psp = sp
-                _span_sines(mt_meta, kw, sp, sp_s * cso[sp, a] - cp_s * sso[sp, a],
-                            cp_s * cso[sp, a] + sp_s * sso[sp, a], phi, dphi, ddphi, a)
-                aspan[a] = sp
-                wlo = min(wlo, mt_meta[sp, MT_JLO])
-                whi = max(whi, mt_meta[sp, MT_JHI])
             else:
-                sp = _span_shapes(shape, mt_meta, mt_geom, mt_val, kw, nspan, xa, n, phi, dphi, ddphi, a)
+                if shape == ShapeKind.SPAN_SINES:
+                    # kw_jlo (xa - x_sp) = kw_jlo (s - x_sp) - kw_jlo offs_a: one sine pair per span
+                    sp = _span_of(mt_geom, nspan, xa)
+                    if sp != psp:
+                        ang = kw[mt_meta[sp, MT_JLO]] * (s - mt_geom[sp, 0])
+                        sp_s = np.sin(ang)
+                        cp_s = np.cos(ang)
+                        psp = sp
+                    _span_sines(mt_meta, kw, sp, sp_s * cso[sp, a] - cp_s * sso[sp, a],
+                                cp_s * cso[sp, a] + sp_s * sso[sp, a], phi, dphi, ddphi, a)
+                else:
+                    sp = _table_shapes(mt_meta, mt_geom, mt_val, nspan, xa, n, phi, dphi, ddphi, a)
                 aspan[a] = sp
                 wlo = min(wlo, mt_meta[sp, MT_JLO])
                 whi = max(whi, mt_meta[sp, MT_JHI])
@@ -1263,7 +1261,7 @@ def _march(scheme, crossing, bridge, sections, vehicle, surfaces, state, full_ou
     for a in range(na):
         so[a] = np.sin(kw[0] * offs[a])
         co[a] = np.cos(kw[0] * offs[a])
-        for sp in range(nspan):
+        for sp in range(nspan if bridge.shape == ShapeKind.SPAN_SINES else 0):
             sso[sp, a] = np.sin(kw[mt_meta[sp, MT_JLO]] * offs[a])
             cso[sp, a] = np.cos(kw[mt_meta[sp, MT_JLO]] * offs[a])
     nmid = mid_phi.shape[0]
